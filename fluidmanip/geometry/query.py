@@ -1,0 +1,171 @@
+"""Closest-point queries against rigid triangle meshes through Warp's BVH.
+
+Every body keeps one :class:`BodyMesh`: a ``wp.Mesh`` built once from its body-frame vertices.
+Query points are transformed into the body frame with the body's current pose, so a moving
+body never needs a BVH refit. Results are returned in the world frame.
+
+The Warp functions :func:`closest_signed` and :func:`to_body` are shared with the
+ground-truth solver's kernels and the learned simulator's graph building.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from fluidmanip.geometry import pose as P
+
+wp.config.quiet = True
+
+
+def pose_to_transform(pose: np.ndarray) -> wp.transform:
+    """``[7]`` pose (``[px,py,pz,qx,qy,qz,qw]``) as a ``wp.transform`` (same layout)."""
+    p = np.asarray(pose, dtype=np.float64)
+    return wp.transform(wp.vec3(*p[:3].tolist()), wp.quat(*p[3:].tolist()))
+
+
+class BodyMesh:
+    """A watertight triangle mesh in its body frame, uploaded to a Warp device.
+
+    Args:
+        vertices: ``[V, 3]`` body-frame vertex positions in metres.
+        faces: ``[F, 3]`` vertex indices, outward (counter-clockwise) winding.
+        device: Warp device name (``"cpu"``, ``"cuda"``, ``"cuda:0"``).
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, device: str = "cpu"):
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int32)
+        self.device = device
+        self.points = wp.array(self.vertices, dtype=wp.vec3, device=device)
+        self.indices = wp.array(self.faces.reshape(-1), dtype=wp.int32, device=device)
+        self.mesh = wp.Mesh(points=self.points, indices=self.indices)
+
+    @property
+    def id(self) -> int:
+        return self.mesh.id
+
+    @classmethod
+    def from_trimesh(cls, mesh, device: str = "cpu") -> "BodyMesh":
+        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), device=device)
+
+
+@wp.func
+def to_body(xf: wp.transform, x: wp.vec3):
+    """World point to the body frame of transform ``xf``."""
+    return wp.transform_point(wp.transform_inverse(xf), x)
+
+
+@wp.func
+def closest_signed(mesh: wp.uint64, x: wp.vec3, max_dist: float):
+    """Closest surface point to body-frame ``x`` within ``max_dist``.
+
+    Returns ``(found, closest, outward_normal, signed_distance, face, u, v)``, body frame.
+    The sign (negative inside the solid) comes from the angle-weighted pseudo-normal, exact for
+    watertight meshes. The normal is the unit direction from the closest point towards ``x``
+    flipped to point out of the solid, or the face normal when ``x`` lies on the surface.
+    """
+    q = wp.mesh_query_point_sign_normal(mesh, x, max_dist)
+    c = wp.vec3(0.0)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    d = max_dist
+    if q.result:
+        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        delta = x - c
+        dist = wp.length(delta)
+        if dist > 1.0e-9:
+            n = delta * (q.sign / dist)
+        else:
+            n = wp.mesh_eval_face_normal(mesh, q.face)
+        d = dist * q.sign
+    return q.result, c, n, d, q.face, q.u, q.v
+
+
+@wp.kernel
+def _closest_kernel(
+    mesh: wp.uint64,
+    xf: wp.transform,
+    points: wp.array(dtype=wp.vec3),
+    max_dist: float,
+    out_point: wp.array(dtype=wp.vec3),
+    out_normal: wp.array(dtype=wp.vec3),
+    out_dist: wp.array(dtype=float),
+    out_face: wp.array(dtype=wp.int32),
+    out_uv: wp.array(dtype=wp.vec2),
+):
+    i = wp.tid()
+    xb = to_body(xf, points[i])
+    found, c, n, d, face, u, v = closest_signed(mesh, xb, max_dist)
+    if found:
+        out_point[i] = wp.transform_point(xf, c)
+        out_normal[i] = wp.transform_vector(xf, n)
+        out_dist[i] = d
+        out_face[i] = face
+        out_uv[i] = wp.vec2(u, v)
+    else:
+        out_point[i] = wp.vec3(0.0)
+        out_normal[i] = wp.vec3(0.0)
+        out_dist[i] = 1.0e30
+        out_face[i] = -1
+        out_uv[i] = wp.vec2(0.0)
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """Result of :func:`closest_points` for ``N`` query points (world frame).
+
+    Attributes:
+        point: ``[N, 3]`` closest surface point.
+        normal: ``[N, 3]`` unit outward normal at the closest point (pointing to the query side
+            when the query is outside).
+        signed_distance: ``[N]`` metres, negative inside the solid; ``inf`` where nothing lies
+            within ``max_dist``.
+        face: ``[N]`` face index, ``-1`` where nothing was found.
+        bary: ``[N, 3]`` barycentric weights of the face's three vertices:
+            ``point = sum_k bary[:, k] * vertex[faces[face, k]]`` (posed).
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    signed_distance: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+
+    @property
+    def found(self) -> np.ndarray:
+        return self.face >= 0
+
+
+def closest_points(body: BodyMesh, pose: np.ndarray, points: np.ndarray, max_dist: float = 1.0e3) -> ClosestPoints:
+    """Closest points on ``body`` posed at ``pose`` ``[7]`` to world ``points`` ``[N, 3]``."""
+    pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    n = len(pts)
+    dev = body.device
+    wpts = wp.array(pts, dtype=wp.vec3, device=dev)
+    out_p = wp.empty(n, dtype=wp.vec3, device=dev)
+    out_n = wp.empty(n, dtype=wp.vec3, device=dev)
+    out_d = wp.empty(n, dtype=float, device=dev)
+    out_f = wp.empty(n, dtype=wp.int32, device=dev)
+    out_uv = wp.empty(n, dtype=wp.vec2, device=dev)
+    if n:
+        wp.launch(
+            _closest_kernel,
+            dim=n,
+            inputs=[body.id, pose_to_transform(pose), wpts, float(max_dist)],
+            outputs=[out_p, out_n, out_d, out_f, out_uv],
+            device=dev,
+        )
+    face = out_f.numpy()
+    uv = out_uv.numpy().astype(np.float64)
+    # wp.mesh_eval_position(face, u, v) = u * v0 + v * v1 + (1 - u - v) * v2
+    bary = np.stack([uv[:, 0], uv[:, 1], 1.0 - uv[:, 0] - uv[:, 1]], axis=-1)
+    dist = out_d.numpy().astype(np.float64)
+    dist[face < 0] = np.inf
+    return ClosestPoints(out_p.numpy(), out_n.numpy(), dist, face, bary)
+
+
+def posed_vertices(vertices: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Body-frame vertices ``[V, 3]`` moved to the world by ``pose`` ``[7]``."""
+    return P.apply(pose, vertices)

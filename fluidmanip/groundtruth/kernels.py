@@ -1,0 +1,320 @@
+"""Warp kernels of the Position Based Fluids solver (Macklin & Mueller 2013).
+
+Particles carry unit mass, so densities are number densities (particles per m^3) and the rest
+volume of a particle is ``1 / rho0``. All positions are world frame unless a name ends in
+``_b`` (body frame). Rigid bodies are watertight ``wp.Mesh`` objects in their own frame, or a
+half-space ``z_b <= 0`` (the floor plane).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from fluidmanip.geometry.query import closest_signed, to_body
+
+
+@wp.struct
+class Kernel:
+    """SPH constants for support radius ``h``."""
+
+    h: float
+    h2: float
+    poly6: float  # 315 / (64 pi h^9)
+    spiky: float  # -45 / (pi h^6), the gradient coefficient
+    inv_rho0: float
+    eps: float  # relaxation (constraint-force mixing)
+    xsph: float
+    rest_volume: float
+    # wall density table: samples on d in [0, wall_dmax], linearly interpolated
+    wall_n: int
+    wall_dmax: float
+
+
+@wp.func
+def w_poly6(k: Kernel, r2: float):
+    x = k.h2 - r2
+    if x <= 0.0:
+        return 0.0
+    return k.poly6 * x * x * x
+
+
+@wp.func
+def grad_spiky(k: Kernel, r: wp.vec3, r2: float):
+    """Gradient of the spiky kernel at offset ``r`` (points from the neighbour towards ``r``'s origin side times -1)."""
+    if r2 >= k.h2 or r2 < 1.0e-18:
+        return wp.vec3(0.0)
+    rl = wp.sqrt(r2)
+    x = k.h - rl
+    return r * (k.spiky * x * x / rl)
+
+
+@wp.func
+def wall_lookup(table: wp.array(dtype=wp.vec2), k: Kernel, d: float):
+    """(density, d density / d distance) of the wall at distance ``d`` (clamped to the table)."""
+    if d >= k.wall_dmax:
+        return wp.vec2(0.0, 0.0)
+    t = wp.max(d, 0.0) / k.wall_dmax * float(k.wall_n - 1)
+    i0 = wp.min(int(t), k.wall_n - 2)
+    f = t - float(i0)
+    return table[i0] * (1.0 - f) + table[i0 + 1] * f
+
+
+@wp.kernel
+def predict(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec3),
+    g: wp.vec3,
+    dt: float,
+    vmax: float,
+):
+    i = wp.tid()
+    vi = v[i] + g * dt
+    s = wp.length(vi)
+    if s > vmax:
+        vi = vi * (vmax / s)
+    xp[i] = x[i] + vi * dt
+
+
+@wp.kernel
+def build_neighbors(
+    grid: wp.uint64,
+    xp: wp.array(dtype=wp.vec3),
+    h: float,
+    max_nbrs: int,
+    nbrs: wp.array(dtype=wp.int32),
+    counts: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    xi = xp[i]
+    h2 = h * h
+    c = int(0)
+    j = int(0)
+    query = wp.hash_grid_query(grid, xi, h)
+    while wp.hash_grid_query_next(query, j):
+        if j != i and c < max_nbrs:
+            d = xp[j] - xi
+            if wp.dot(d, d) < h2:
+                nbrs[i * max_nbrs + c] = j
+                c += 1
+    counts[i] = c
+
+
+@wp.kernel
+def wall_planes_mesh(
+    mesh: wp.uint64,
+    xf: wp.transform,
+    xp: wp.array(dtype=wp.vec3),
+    max_dist: float,
+    body: int,
+    n_particles: int,
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_off: wp.array(dtype=float),
+):
+    """Tangent plane of the nearest surface of one body, ``d(x) = dot(n, x) + off`` (world)."""
+    i = wp.tid()
+    found, c, n, d, face, u, v = closest_signed(mesh, to_body(xf, xp[i]), max_dist)
+    slot = body * n_particles + i
+    if found:
+        nw = wp.transform_vector(xf, n)
+        wall_n[slot] = nw
+        wall_off[slot] = -wp.dot(nw, wp.transform_point(xf, c))
+    else:
+        wall_n[slot] = wp.vec3(0.0)
+        wall_off[slot] = 1.0e6
+
+
+@wp.kernel
+def wall_planes_plane(
+    xf: wp.transform,
+    body: int,
+    n_particles: int,
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_off: wp.array(dtype=float),
+):
+    i = wp.tid()
+    nw = wp.transform_vector(xf, wp.vec3(0.0, 0.0, 1.0))
+    slot = body * n_particles + i
+    wall_n[slot] = nw
+    wall_off[slot] = -wp.dot(nw, wp.transform_get_translation(xf))
+
+
+@wp.kernel
+def compute_lambda(
+    xp: wp.array(dtype=wp.vec3),
+    nbrs: wp.array(dtype=wp.int32),
+    counts: wp.array(dtype=wp.int32),
+    max_nbrs: int,
+    k: Kernel,
+    n_bodies: int,
+    n_particles: int,
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_off: wp.array(dtype=float),
+    wall_table: wp.array(dtype=wp.vec2),
+    lam: wp.array(dtype=float),
+    density: wp.array(dtype=float),
+):
+    i = wp.tid()
+    xi = xp[i]
+    rho = k.poly6 * k.h2 * k.h2 * k.h2
+    grad_i = wp.vec3(0.0)
+    sum2 = float(0.0)
+    for m in range(counts[i]):
+        j = nbrs[i * max_nbrs + m]
+        r = xi - xp[j]
+        r2 = wp.dot(r, r)
+        rho += w_poly6(k, r2)
+        gj = grad_spiky(k, r, r2) * k.inv_rho0
+        grad_i += gj
+        sum2 += wp.dot(gj, gj)
+    for b in range(n_bodies):
+        slot = b * n_particles + i
+        n = wall_n[slot]
+        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot])
+        rho += w[0]
+        grad_i += n * (w[1] * k.inv_rho0)
+    c = rho * k.inv_rho0 - 1.0
+    li = float(0.0)
+    if c > 0.0:
+        li = -c / (wp.dot(grad_i, grad_i) + sum2 + k.eps)
+    lam[i] = li
+    density[i] = rho * k.inv_rho0
+
+
+@wp.kernel
+def apply_delta(
+    xp: wp.array(dtype=wp.vec3),
+    nbrs: wp.array(dtype=wp.int32),
+    counts: wp.array(dtype=wp.int32),
+    max_nbrs: int,
+    k: Kernel,
+    lam: wp.array(dtype=float),
+    n_bodies: int,
+    n_particles: int,
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_off: wp.array(dtype=float),
+    wall_table: wp.array(dtype=wp.vec2),
+    xp_out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    xi = xp[i]
+    li = lam[i]
+    dp = wp.vec3(0.0)
+    for m in range(counts[i]):
+        j = nbrs[i * max_nbrs + m]
+        r = xi - xp[j]
+        dp += grad_spiky(k, r, wp.dot(r, r)) * (li + lam[j])
+    for b in range(n_bodies):
+        slot = b * n_particles + i
+        n = wall_n[slot]
+        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot])
+        dp += n * (w[1] * li)
+    xp_out[i] = xi + dp * k.inv_rho0
+
+
+@wp.func
+def friction_project(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, friction: float):
+    """Remove ``friction`` of the tangential body-relative displacement ``p1 - p0``."""
+    d = p1 - p0
+    tang = d - n * wp.dot(d, n)
+    return p1 - tang * friction
+
+
+@wp.kernel
+def collide_mesh(
+    mesh: wp.uint64,
+    xf_prev: wp.transform,
+    xf_cur: wp.transform,
+    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec3),
+    rs: float,
+    max_dist: float,
+    friction: float,
+    ccd: int,
+):
+    """Keep particles ``rs`` outside a moving watertight mesh.
+
+    The continuous check casts a ray along the particle's path relative to the body, from its
+    start position in the previous body frame to its predicted position in the current one;
+    a front-face hit means it crossed the surface, and it is stopped at the hit point.
+    """
+    i = wp.tid()
+    p0 = to_body(xf_prev, x[i])
+    p1 = to_body(xf_cur, xp[i])
+    hit = False
+    n = wp.vec3(0.0)
+    if ccd != 0:
+        dvec = p1 - p0
+        length = wp.length(dvec)
+        if length > 1.0e-9:
+            dirn = dvec / length
+            ray = wp.mesh_query_ray(mesh, p0, dirn, length)
+            if ray.result and ray.sign > 0.0:
+                n = ray.normal
+                p1 = p0 + dirn * ray.t + n * rs
+                hit = True
+    found, c, nn, d, face, u, v = closest_signed(mesh, p1, max_dist)
+    if found and d < rs:
+        p1 = c + nn * rs
+        n = nn
+        hit = True
+    if hit:
+        p1 = friction_project(p0, p1, n, friction)
+        xp[i] = wp.transform_point(xf_cur, p1)
+
+
+@wp.kernel
+def collide_plane(
+    xf_prev: wp.transform,
+    xf_cur: wp.transform,
+    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec3),
+    rs: float,
+    friction: float,
+):
+    """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space."""
+    i = wp.tid()
+    p1 = to_body(xf_cur, xp[i])
+    if p1[2] < rs:
+        p0 = to_body(xf_prev, x[i])
+        p1 = wp.vec3(p1[0], p1[1], rs)
+        p1 = friction_project(p0, p1, wp.vec3(0.0, 0.0, 1.0), friction)
+        xp[i] = wp.transform_point(xf_cur, p1)
+
+
+@wp.kernel
+def update_velocity(
+    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    inv_dt: float,
+    vmax: float,
+):
+    i = wp.tid()
+    vi = (xp[i] - x[i]) * inv_dt
+    s = wp.length(vi)
+    if s > vmax:
+        vi = vi * (vmax / s)
+    v[i] = vi
+    x[i] = xp[i]
+
+
+@wp.kernel
+def xsph_viscosity(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    nbrs: wp.array(dtype=wp.int32),
+    counts: wp.array(dtype=wp.int32),
+    max_nbrs: int,
+    k: Kernel,
+    v_out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    acc = wp.vec3(0.0)
+    for m in range(counts[i]):
+        j = nbrs[i * max_nbrs + m]
+        r = xi - x[j]
+        acc += (v[j] - vi) * w_poly6(k, wp.dot(r, r))
+    v_out[i] = vi + acc * (k.xsph * k.rest_volume)

@@ -1,0 +1,235 @@
+"""The Position Based Fluids ground-truth simulator (CPU and CUDA through Warp).
+
+One frame (``dt``, 1/60 s by default) is ``substeps`` substeps; each substep predicts positions
+under gravity, builds neighbour lists once from a ``wp.HashGrid``, runs ``iterations`` Jacobi
+iterations of the one-sided density constraint ``C = max(rho / rho0 - 1, 0)`` (walls add their
+density when ``boundary_density``), projects particles out of every body (with a continuous
+check against tunnelling), derives velocities and applies XSPH viscosity. Kinematic bodies move
+along their poses, interpolated within the frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from fluidmanip.geometry import pose as P
+from fluidmanip.geometry.query import BodyMesh, pose_to_transform
+from fluidmanip.groundtruth import kernels as K
+from fluidmanip.groundtruth.params import PBFParams
+from fluidmanip.scenes.scene import Scene
+from fluidmanip.state import State
+
+_WALL_SAMPLES = 64
+
+
+def lattice_constants(params: PBFParams) -> tuple[float, float]:
+    """Rest number density ``rho0`` and the sum of squared constraint gradients ``D0`` on the lattice.
+
+    The rest density is the poly6 kernel sum over a cubic lattice of spacing ``s`` (self included),
+    so a freshly seeded block has zero density error.
+    """
+    s, h = params.spacing, params.h
+    m = int(math.ceil(h / s))
+    g = np.arange(-m, m + 1) * s
+    r = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    r2 = np.sum(r * r, -1)
+    inside = r2 < h * h
+    poly6 = 315.0 / (64.0 * math.pi * h**9)
+    rho0 = float(np.sum(poly6 * (h * h - r2[inside]) ** 3))
+    rl = np.sqrt(r2[inside])
+    rl = rl[rl > 0]
+    grad = 45.0 / (math.pi * h**6) * (h - rl) ** 2 / rho0
+    return rho0, float(np.sum(grad**2))
+
+
+def wall_density_table(params: PBFParams, samples: int = _WALL_SAMPLES) -> tuple[np.ndarray, float]:
+    """Density a wall adds at distance ``d`` from its surface, and its derivative.
+
+    The wall is modelled as the liquid's own lattice continued into the solid, its first layer one
+    spacing below a particle resting at the separation distance ``r_s``; lateral alignment is
+    averaged out. Returns ``([samples, 2] (rho_w, d rho_w / d d), d_max)``.
+    """
+    s, h, rs = params.spacing, params.h, params.rest_separation
+    dmax = h + rs - s
+    d = np.linspace(0.0, dmax, samples)
+    m = int(math.ceil(h / s)) + 1
+    lat = np.arange(-m, m + 1) * s
+    offs = (np.arange(6) + 0.5) / 6.0 * s
+    poly6 = 315.0 / (64.0 * math.pi * h**9)
+    rho = np.zeros(samples)
+    for ox in offs:
+        for oy in offs:
+            xy2 = ((lat[:, None] + ox) ** 2 + (lat[None, :] + oy) ** 2).reshape(-1)
+            for layer in range(m + 1):
+                z = d + (s - rs) + layer * s
+                r2 = xy2[None, :] + z[:, None] ** 2
+                rho += np.sum(np.where(r2 < h * h, poly6 * np.maximum(h * h - r2, 0) ** 3, 0.0), axis=1)
+    rho /= len(offs) ** 2
+    drho = np.gradient(rho, d)
+    drho[-1] = 0.0
+    rho[-1] = 0.0
+    return np.stack([rho, drho], -1).astype(np.float32), float(dmax)
+
+
+class PBFSolver:
+    """Ground-truth simulator: ``init(scene) -> State``, ``step(state, controls) -> State``.
+
+    Args:
+        params: solver settings (:class:`PBFParams`).
+        device: Warp device (``"cpu"`` or ``"cuda"``); the same kernels run on both.
+    """
+
+    def __init__(self, params: PBFParams | None = None, device: str = "cpu"):
+        self.params = params or PBFParams()
+        self.device = device
+        p = self.params
+        self.rho0, d0 = lattice_constants(p)
+        h = p.h
+        k = K.Kernel()
+        k.h = h
+        k.h2 = h * h
+        k.poly6 = 315.0 / (64.0 * math.pi * h**9)
+        k.spiky = -45.0 / (math.pi * h**6)
+        k.inv_rho0 = 1.0 / self.rho0
+        k.eps = p.relaxation * d0
+        k.xsph = p.xsph
+        k.rest_volume = 1.0 / self.rho0
+        table, dmax = wall_density_table(p)
+        k.wall_n = len(table)
+        k.wall_dmax = dmax
+        self.kernel = k
+        self.wall_table = wp.array(table, dtype=wp.vec2, device=device)
+        self.bodies: list[BodyMesh | None] = []
+        self.last_density: np.ndarray | None = None
+        self._n = -1
+
+    # ------------------------------------------------------------------ set-up
+    def _allocate(self, n: int, q: int) -> None:
+        dev, kmax = self.device, self.params.max_neighbors
+        self._n = n
+        self.x = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.v = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.xp = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.xp2 = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.v2 = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.lam = wp.zeros(n, dtype=float, device=dev)
+        self.density = wp.zeros(n, dtype=float, device=dev)
+        self.nbrs = wp.zeros(n * kmax, dtype=wp.int32, device=dev)
+        self.counts = wp.zeros(n, dtype=wp.int32, device=dev)
+        nq = max(q, 1) * n
+        self.wall_n = wp.zeros(nq, dtype=wp.vec3, device=dev)
+        self.wall_off = wp.full(nq, 1.0e6, dtype=float, device=dev)
+        self.grid = wp.HashGrid(128, 128, 128, device=dev)
+
+    def init(self, scene: Scene) -> State:
+        """Upload the scene's bodies and liquid, settle ``scene.settle_frames`` frames, return frame 0."""
+        self.scene = scene
+        self.bodies = [None if o.plane else BodyMesh(o.vertices, o.faces, self.device) for o in scene.objects]
+        self.plane = [o.plane for o in scene.objects]
+        n = len(scene.particles)
+        self._allocate(n, len(scene.objects))
+        pose0 = np.asarray(scene.poses[0], dtype=np.float64)
+        state = State(
+            positions=np.asarray(scene.particles, dtype=np.float32),
+            velocities=np.zeros((n, 3), dtype=np.float32),
+            poses=pose0,
+            frame=0,
+        )
+        for _ in range(scene.settle_frames):
+            state = self._advance(state, pose0, scene.dt)
+        return State(state.positions, state.velocities, pose0, 0)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, state: State, controls: np.ndarray) -> State:
+        """Advance one frame to the object poses ``controls`` ``[Q, 7]``."""
+        controls = np.asarray(controls, dtype=np.float64)
+        if controls.shape != state.poses.shape:
+            raise ValueError(f"controls must have shape {state.poses.shape}, got {controls.shape}")
+        return self._advance(state, controls, self.scene.dt)
+
+    def _advance(self, state: State, target: np.ndarray, dt: float) -> State:
+        p, dev, k = self.params, self.device, self.kernel
+        n = self._n
+        if len(state.positions) != n:
+            raise ValueError(f"state has {len(state.positions)} particles, solver was set up for {n}")
+        self.x.assign(wp.array(np.ascontiguousarray(state.positions, dtype=np.float32), dtype=wp.vec3, device=dev))
+        self.v.assign(wp.array(np.ascontiguousarray(state.velocities, dtype=np.float32), dtype=wp.vec3, device=dev))
+        sub = p.substeps
+        h_sub = dt / sub
+        g = wp.vec3(*p.gravity)
+        rs = p.rest_separation
+        q = len(self.bodies)
+        nb = q if p.boundary_density else 0
+        kmax = p.max_neighbors
+        fracs = np.arange(sub + 1) / sub
+        poses = P.interpolate(state.poses[None], target[None], fracs[:, None])  # [sub+1, Q, 7]
+        xfs = [[pose_to_transform(poses[t, b]) for b in range(q)] for t in range(sub + 1)]
+        for s in range(sub):
+            wp.launch(K.predict, n, inputs=[self.x, self.v, self.xp, g, h_sub, p.max_speed], device=dev)
+            self.grid.build(self.xp, p.h)
+            wp.launch(K.build_neighbors, n, inputs=[self.grid.id, self.xp, p.h, kmax], outputs=[self.nbrs, self.counts], device=dev)
+            if nb:
+                for b in range(q):
+                    if self.plane[b]:
+                        wp.launch(K.wall_planes_plane, n, inputs=[xfs[s + 1][b], b, n, self.wall_n, self.wall_off], device=dev)
+                    else:
+                        wp.launch(
+                            K.wall_planes_mesh, n,
+                            inputs=[self.bodies[b].id, xfs[s + 1][b], self.xp, p.h + rs, b, n, self.wall_n, self.wall_off],
+                            device=dev,
+                        )
+            for _ in range(p.iterations):
+                wp.launch(
+                    K.compute_lambda, n,
+                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, nb, n, self.wall_n, self.wall_off, self.wall_table],
+                    outputs=[self.lam, self.density], device=dev,
+                )
+                wp.launch(
+                    K.apply_delta, n,
+                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, self.lam, nb, n, self.wall_n, self.wall_off, self.wall_table],
+                    outputs=[self.xp2], device=dev,
+                )
+                self.xp, self.xp2 = self.xp2, self.xp
+            for b in range(q):
+                if self.plane[b]:
+                    wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.friction], device=dev)
+                else:
+                    wp.launch(
+                        K.collide_mesh, n,
+                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, 2.0 * p.h, p.friction, int(p.ccd)],
+                        device=dev,
+                    )
+            wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub, p.max_speed], device=dev)
+            if p.xsph > 0.0:
+                wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)
+                self.v, self.v2 = self.v2, self.v
+        return State(
+            positions=self.x.numpy().copy(),
+            velocities=self.v.numpy().copy(),
+            poses=np.array(target, dtype=np.float64),
+            frame=state.frame + 1,
+        )
+
+    def densities(self) -> np.ndarray:
+        """``[N]`` density ratios rho / rho0 from the last Jacobi iteration of the last substep."""
+        return self.density.numpy().copy()
+
+
+def simulate(scene: Scene, params: PBFParams | None = None, device: str = "cpu", progress: bool = False) -> np.ndarray:
+    """Run ``scene`` through the ground truth; returns positions ``[T, N, 3]`` float32 (frame 0 included)."""
+    solver = PBFSolver(params, device)
+    state = solver.init(scene)
+    out = np.empty((scene.frames, len(scene.particles), 3), dtype=np.float32)
+    out[0] = state.positions
+    frames = range(1, scene.frames)
+    if progress:
+        from tqdm import tqdm
+
+        frames = tqdm(frames, desc=scene.name, unit="frame", leave=False)
+    for t in frames:
+        state = solver.step(state, scene.poses[t])
+        out[t] = state.positions
+    return out

@@ -1,0 +1,39 @@
+"""The simulator contract shared by the ground truth and the learned simulator.
+
+Both offer ``init(scene) -> State`` and ``step(state, controls) -> State``; rollout, metrics,
+visualisation and control are written once against it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from fluidmanip.scenes.scene import Scene
+
+
+@dataclass(frozen=True, eq=False)
+class State:
+    """The world at one frame.
+
+    Attributes:
+        positions: ``[N, 3]`` float32 liquid particle positions, world frame, metres.
+        velocities: ``[N, 3]`` float32 particle velocities (m/s).
+        poses: ``[Q, 7]`` float64 object poses at this frame (see :mod:`fluidmanip.geometry.pose`).
+        frame: frame index (0 is the first recorded frame).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    poses: np.ndarray
+    frame: int = 0
+
+
+class Simulator(Protocol):
+    def init(self, scene: Scene) -> State:
+        """Prepare for ``scene`` and return its frame-0 state."""
+
+    def step(self, state: State, controls: np.ndarray) -> State:
+        """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
