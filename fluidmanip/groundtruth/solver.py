@@ -193,15 +193,20 @@ class PBFSolver:
                     outputs=[self.xp2], device=dev,
                 )
                 self.xp, self.xp2 = self.xp2, self.xp
+            # Planes first, so a prediction that dipped below the floor cannot slip under a mesh standing
+            # on it, and again last, in case a mesh pushed a particle down.
+            planes = [b for b in range(q) if self.plane[b]]
+            for b in planes:
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.friction], device=dev)
             for b in range(q):
-                if self.plane[b]:
-                    wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.friction], device=dev)
-                else:
+                if not self.plane[b]:
                     wp.launch(
                         K.collide_mesh, n,
                         inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, 2.0 * p.h, p.friction, int(p.ccd)],
                         device=dev,
                     )
+            for b in planes:
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, 0.0], device=dev)
             wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub, p.max_speed], device=dev)
             if p.xsph > 0.0:
                 wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)

@@ -1,0 +1,157 @@
+"""The ``fluidmanip`` command line.
+
+Every subcommand reports bad input as one ``error: ...`` line (exit status 2), never a traceback.
+"""
+
+from __future__ import annotations
+
+import os
+
+# torch's OpenMP threads otherwise spin and slow everything when both cores are busy.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from fluidmanip.errors import FluidmanipError  # noqa: E402
+
+
+def _shard(text: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shard must look like 0/4, got {text!r}") from None
+    return i, n
+
+
+def _solver_params(args):
+    from dataclasses import replace
+
+    from fluidmanip.config import load_yaml
+    from fluidmanip.groundtruth.params import PBFParams
+
+    params = load_yaml(PBFParams, args.solver_config) if args.solver_config else PBFParams()
+    if args.spacing is not None:
+        params = replace(params, spacing=args.spacing)
+    return params
+
+
+def cmd_generate(args) -> int:
+    from fluidmanip.data.generate import generate
+
+    summary = generate(args.scene, args.episodes, args.seed, args.out, device=args.device, workers=args.workers,
+                       shard=args.shard, params=_solver_params(args), frames=args.frames, progress=not args.quiet)
+    print(json.dumps(summary))
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from fluidmanip.data.episodes import validate
+
+    summary, problems = validate(args.file, check_values=not args.fast)
+    for k, v in summary.items():
+        print(f"{k:16s} {v}")
+    if problems:
+        for p in problems:
+            print(f"problem: {p}", file=sys.stderr)
+        print(f"error: {args.file} failed validation ({len(problems)} problem(s))", file=sys.stderr)
+        return 1
+    print("valid            yes")
+    return 0
+
+
+def cmd_meshes(args) -> int:
+    from fluidmanip.geometry.catalog import CATALOG, get_mesh
+
+    for name, entry in CATALOG.items():
+        m = get_mesh(name)
+        print(f"{name:12s} {entry.role.value:10s} {len(m.vertices):6d} vertices  {entry.description}")
+    return 0
+
+
+def cmd_scenes(args) -> int:
+    from fluidmanip.scenes.catalog import FAMILIES
+
+    for name, fam in FAMILIES.items():
+        print(f"{name:15s} {fam.description}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from fluidmanip.viz.episode import render_episode_file
+
+    written = render_episode_file(args.file, args.out, episode=args.episode, video=args.video, frames=args.frames,
+                                  stride=args.stride)
+    for w in written:
+        print(w)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from fluidmanip.demo import run_demo
+
+    run_demo(Path(args.out), frames=args.frames, seed=args.seed)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="simulate episodes with the PBF ground truth into an HDF5 file")
+    g.add_argument("--scene", required=True, help="scene family (see `fluidmanip scenes`) or a scene YAML file")
+    g.add_argument("--episodes", type=int, default=1)
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--out", required=True, type=Path)
+    g.add_argument("--device", default="cpu", help="warp device: cpu or cuda")
+    g.add_argument("--workers", type=int, default=1, help="episodes simulated in parallel processes")
+    g.add_argument("--shard", type=_shard, default=(0, 1), help="i/n: simulate only episodes with index %% n == i")
+    g.add_argument("--frames", type=int, default=None, help="override the scene's frame count (415)")
+    g.add_argument("--spacing", type=float, default=None, help="particle lattice spacing in metres (default 0.006)")
+    g.add_argument("--solver-config", type=Path, default=None, help="YAML of PBFParams")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(func=cmd_generate)
+
+    i = sub.add_parser("inspect", help="summarise and validate an episode file")
+    i.add_argument("file", type=Path)
+    i.add_argument("--fast", action="store_true", help="skip reading all values (NaN / quaternion checks)")
+    i.set_defaults(func=cmd_inspect)
+
+    m = sub.add_parser("meshes", help="list the mesh catalog")
+    m.set_defaults(func=cmd_meshes)
+    s = sub.add_parser("scenes", help="list the scene families")
+    s.set_defaults(func=cmd_scenes)
+
+    r = sub.add_parser("render", help="render an episode of a file to PNG snapshots (and an mp4)")
+    r.add_argument("file", type=Path)
+    r.add_argument("--out", type=Path, default=Path("render-out"))
+    r.add_argument("--episode", type=int, default=0, help="episode position in the file")
+    r.add_argument("--video", action="store_true")
+    r.add_argument("--frames", type=int, nargs="*", default=None, help="snapshot frames (default: 5 evenly spaced)")
+    r.add_argument("--stride", type=int, default=2, help="video frame stride")
+    r.set_defaults(func=cmd_render)
+
+    d = sub.add_parser("demo", help="generate a short pour and render it to ./demo-out")
+    d.add_argument("--out", default="demo-out")
+    d.add_argument("--frames", type=int, default=200)
+    d.add_argument("--seed", type=int, default=7)
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except FluidmanipError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

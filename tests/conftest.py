@@ -1,0 +1,30 @@
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np
+import pytest
+import trimesh
+
+
+@pytest.fixture(scope="session")
+def box_container():
+    """Open-topped box, 10 cm outer, 4 mm walls, origin at the centre of its bottom face."""
+    outer = trimesh.creation.box([0.1, 0.1, 0.1])
+    outer.apply_translation([0, 0, 0.05])
+    inner = trimesh.creation.box([0.092, 0.092, 0.1])
+    inner.apply_translation([0, 0, 0.054])
+    return trimesh.boolean.difference([outer, inner], engine="manifold")
+
+
+@pytest.fixture(scope="session")
+def closed_box():
+    """Closed hollow box (cavity 8.2 cm, 4 mm walls) centred on its origin."""
+    outer = trimesh.creation.box([0.09, 0.09, 0.09])
+    inner = trimesh.creation.box([0.082, 0.082, 0.082])
+    return trimesh.boolean.difference([outer, inner], engine="manifold")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)

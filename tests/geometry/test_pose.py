@@ -1,0 +1,64 @@
+import numpy as np
+
+from fluidmanip.geometry import pose as P
+
+
+def random_poses(rng, n):
+    q = P.quat_normalize(rng.normal(size=(n, 4)))
+    return np.concatenate([rng.normal(size=(n, 3)), q], -1)
+
+
+def test_matrix_and_rotate_agree(rng):
+    q = P.quat_normalize(rng.normal(size=(50, 4)))
+    v = rng.normal(size=(50, 3))
+    m = P.quat_to_matrix(q)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", m, v), P.quat_rotate(q, v), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", m, m), np.broadcast_to(np.eye(3), m.shape), atol=1e-12)
+    np.testing.assert_allclose(P.quat_from_matrix(m), q, atol=1e-10)
+
+
+def test_compose_inverse_round_trip(rng):
+    a, b = random_poses(rng, 20), random_poses(rng, 20)
+    x = rng.normal(size=(20, 3))
+    np.testing.assert_allclose(P.apply(P.compose(a, b), x), P.apply(a, P.apply(b, x)), atol=1e-12)
+    np.testing.assert_allclose(P.apply_inverse(a, P.apply(a, x)), x, atol=1e-12)
+    ident = P.compose(P.inverse(a), a)
+    np.testing.assert_allclose(ident[:, :3], 0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(ident[:, 6]), 1, atol=1e-12)
+
+
+def test_rotvec_round_trip_and_small_angles(rng):
+    r = rng.normal(size=(30, 3))
+    r = r / np.linalg.norm(r, axis=-1, keepdims=True) * rng.uniform(0, np.pi - 1e-3, (30, 1))
+    np.testing.assert_allclose(P.quat_to_rotvec(P.quat_from_rotvec(r)), r, atol=1e-10)
+    tiny = np.array([1e-10, -2e-10, 3e-10])
+    np.testing.assert_allclose(P.quat_to_rotvec(P.quat_from_rotvec(tiny)), tiny, atol=1e-18)
+
+
+def test_slerp_endpoints_and_midpoint():
+    a = P.make_pose([0, 0, 0], P.quat_from_axis_angle([0, 0, 1], 0.0))
+    b = P.make_pose([1, 2, 3], P.quat_from_axis_angle([0, 0, 1], 1.0))
+    np.testing.assert_allclose(P.interpolate(a, b, 0.0), a, atol=1e-12)
+    np.testing.assert_allclose(P.interpolate(a, b, 1.0), b, atol=1e-12)
+    mid = P.interpolate(a, b, 0.5)
+    np.testing.assert_allclose(mid[:3], [0.5, 1, 1.5])
+    np.testing.assert_allclose(mid[3:], P.quat_from_axis_angle([0, 0, 1], 0.5), atol=1e-12)
+
+
+def test_velocities_invert_integrate(rng):
+    p = random_poses(rng, 10)
+    v, w = rng.normal(size=(10, 3)), rng.normal(size=(10, 3))
+    dt = 1 / 60
+    v2, w2 = P.velocities(p, P.integrate(p, v, w, dt), dt)
+    np.testing.assert_allclose(v2, v, atol=1e-9)
+    np.testing.assert_allclose(w2, w, atol=1e-9)
+
+
+def test_point_velocity_matches_finite_difference(rng):
+    p = random_poses(rng, 1)[0]
+    v, w = rng.normal(size=3), rng.normal(size=3)
+    x_body = rng.normal(size=(5, 3))
+    dt = 1e-6
+    x0 = P.apply(p, x_body)
+    x1 = P.apply(P.integrate(p, v, w, dt), x_body)
+    np.testing.assert_allclose((x1 - x0) / dt, P.point_velocity(v, w, p[:3], x0), atol=1e-4)
