@@ -1,0 +1,132 @@
+"""HDF5 episodes: schema round trip, resume after interruption, shards, validation."""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from fluidmanip.data import episodes as E
+from fluidmanip.data import generate as G
+from fluidmanip.errors import DataError
+from fluidmanip.groundtruth.params import PBFParams
+from fluidmanip.groundtruth.solver import simulate
+from fluidmanip.scenes.config import build_scene, load_scene_config
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory, box_container):
+    d = tmp_path_factory.mktemp("scene")
+    box_container.export(d / "box.stl")
+    floor = trimesh.creation.box([0.5, 0.5, 0.02])
+    floor.apply_translation([0, 0, -0.01])
+    floor.export(d / "slab.obj")
+    cfg = {
+        "name": "tiny_slosh",
+        "frames": 12,
+        "settle_frames": 2,
+        "objects": [
+            {"name": "floor", "mesh": str(d / "slab.obj"), "plane": True},
+            {"name": "box", "mesh": str(d / "box.stl"), "kinematic": True, "position": [0, 0, 0.02],
+             "motion": {"type": "velocities", "linear": [[0, [0.3, 0, 0]], [6, [-0.3, 0, 0]]], "smoothing": 3}},
+        ],
+        "liquid": [{"container": "box", "particles": 150}],
+    }
+    path = d / "tiny.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_round_trip_matches_direct_simulation(tmp_path, scene_file):
+    out = tmp_path / "tiny.h5"
+    summary = G.generate(str(scene_file), 2, 3, out, progress=False)
+    assert summary["complete"] and summary["simulated"] == 2 and not (tmp_path / "tiny.h5.parts").exists()
+    info, problems = E.validate(out)
+    assert problems == [] and info["episodes"] == 2 and info["frames"] == [12] and info["particles"] == [150, 150]
+    with E.EpisodeFile(out) as ef:
+        assert ef.meta["scene"] == "tiny_slosh" and ef.meta["spacing"] == 0.006
+        assert ef.meta["solver"]["substeps"] == 4 and ef.meta["generator"]["seed"] == 3
+        assert len(ef.f["meshes"]) == 2  # stored once for both episodes
+        ep = ef.load(0)
+    params = PBFParams()
+    scene = build_scene(load_scene_config(scene_file), params.spacing, params.rest_separation)
+    np.testing.assert_array_equal(ep.positions, simulate(scene, params))
+    np.testing.assert_array_equal(ep.poses, scene.poses)
+    assert [o.name for o in ep.objects] == ["floor", "box"] and ep.objects[1].kinematic and ep.objects[0].plane
+    v, f = ep.mesh_of(1)
+    assert v.shape[1] == 3 and f.shape[1] == 3 and v.dtype == np.float32
+    assert yaml.safe_load(ep.attrs["config"])["name"] == "tiny_slosh"
+
+
+def test_interrupted_run_resumes(tmp_path, scene_file, monkeypatch):
+    out = tmp_path / "r.h5"
+    real = G.simulate_episode
+
+    def crash_on_two(*args):
+        if args[2] == 2:
+            raise RuntimeError("killed")
+        return real(*args)
+
+    monkeypatch.setattr(G, "simulate_episode", crash_on_two)
+    with pytest.raises(RuntimeError):
+        G.generate(str(scene_file), 4, 0, out, progress=False)
+    assert not out.exists()
+    parts = sorted(p.name for p in (tmp_path / "r.h5.parts").glob("*.h5"))
+    assert parts == ["episode_00000.h5", "episode_00001.h5"]
+    monkeypatch.setattr(G, "simulate_episode", real)
+    summary = G.generate(str(scene_file), 4, 0, out, progress=False)
+    assert summary["simulated"] == 2 and summary["skipped"] == 2 and summary["complete"]
+    with E.EpisodeFile(out) as ef:
+        assert ef.names == ["00000", "00001", "00002", "00003"]
+    # Nothing to do the third time; more episodes extend the file.
+    assert G.generate(str(scene_file), 4, 0, out, progress=False)["simulated"] == 0
+    assert G.generate(str(scene_file), 5, 0, out, progress=False)["simulated"] == 1
+    with pytest.raises(DataError, match="other settings"):
+        G.generate(str(scene_file), 5, 1, out, progress=False)
+
+
+def test_shards_split_and_the_last_merges(tmp_path, scene_file):
+    out = tmp_path / "s.h5"
+    a = G.generate(str(scene_file), 3, 0, out, shard=(0, 2), progress=False)
+    assert a["simulated"] == 2 and not a["complete"] and a["missing"] == [1] and not out.exists()
+    b = G.generate(str(scene_file), 3, 0, out, shard=(1, 2), progress=False)
+    assert b["simulated"] == 1 and b["complete"] and out.exists()
+
+
+def test_workers_run_in_parallel_processes(tmp_path, scene_file):
+    out = tmp_path / "w.h5"
+    s = G.generate(str(scene_file), 2, 0, out, workers=2, progress=False)
+    assert s["complete"] and s["simulated"] == 2
+    ref = tmp_path / "ref.h5"
+    G.generate(str(scene_file), 2, 0, ref, progress=False)
+    with E.EpisodeFile(out) as a, E.EpisodeFile(ref) as b:
+        for n in a.names:
+            np.testing.assert_array_equal(a.load(n).positions, b.load(n).positions)
+
+
+def test_foreign_and_corrupt_files_are_rejected(tmp_path):
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = np.zeros(3)
+    with pytest.raises(DataError, match="not a fluidmanip episode file"):
+        E.EpisodeFile(foreign)
+    corrupt = tmp_path / "corrupt.h5"
+    corrupt.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(200))
+    with pytest.raises(DataError, match="not a readable HDF5"):
+        E.EpisodeFile(corrupt)
+    with pytest.raises(DataError, match="does not exist"):
+        E.EpisodeFile(tmp_path / "nope.h5")
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "inspect", str(corrupt)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and r.stderr.startswith("error:")
+
+
+def test_validation_reports_incomplete_episodes(tmp_path, scene_file):
+    out = tmp_path / "v.h5"
+    G.generate(str(scene_file), 1, 0, out, progress=False)
+    with h5py.File(out, "a") as f:
+        f["episodes"]["00000"].attrs["complete"] = False
+    info, problems = E.validate(out)
+    assert info["episodes"] == 0 and any("incomplete" in p for p in problems)

@@ -1,0 +1,59 @@
+import numpy as np
+import pytest
+
+from fluidmanip.errors import ConfigError
+from fluidmanip.geometry import pose as P
+from fluidmanip.scenes.motions import integrate_velocities, make_motion
+
+DT = 1 / 60
+
+
+def test_integrated_velocities_are_recovered():
+    frames = 50
+    t = np.arange(frames) * DT
+    v = np.stack([np.sin(t), np.cos(2 * t), 0.1 * t], -1)
+    w = np.stack([0.5 * np.ones_like(t), np.sin(3 * t), 0 * t], -1)
+    poses = integrate_velocities(P.make_pose([0, 0, 0.1]), v, w, DT)
+    vv, ww = P.velocities(poses[:-1], poses[1:], DT)
+    np.testing.assert_allclose(ww, w[1:], atol=1e-9)
+    np.testing.assert_allclose(vv, v[1:], atol=1e-9)
+
+
+def test_pivot_stays_fixed_while_tilting():
+    pivot = np.array([0.045, 0.0, 0.12])
+    poses = make_motion({"type": "tilt", "axis": [0, 1, 0], "angle": 2.0, "speed": 1.5, "pivot": pivot.tolist()},
+                        P.make_pose([0.1, 0.2, 0.3]), 200, DT)
+    world_pivot = P.apply(poses, pivot)
+    np.testing.assert_allclose(world_pivot, np.broadcast_to(world_pivot[0], world_pivot.shape), atol=1e-9)
+    angle = np.linalg.norm(P.quat_to_rotvec(poses[-1, 3:]))
+    assert abs(angle - 2.0) < 1e-6
+
+
+@pytest.mark.parametrize("spec", [
+    {"type": "velocities", "linear": [[0, [0.3, 0, 0]], [40, [0, 0, -0.2]]], "smoothing": 12},
+    {"type": "circle", "radius": 0.03, "speed": 3.0},
+    {"type": "spin", "speed": 4.0},
+    {"type": "keyframes", "keys": [[30, [0, 0, 0.2], [0, 0.5, 0]], [80, [0.1, 0, 0.3], [0, 0, 0]]]},
+])
+def test_motions_are_smooth(spec):
+    """No jumps in velocity: accelerations stay bounded (a few g at most)."""
+    poses = make_motion(spec, P.make_pose([0.03, 0, 0.1]), 120, DT)
+    v, w = P.velocities(poses[:-1], poses[1:], DT)
+    assert np.abs(np.diff(v, axis=0) / DT).max() < 40.0
+    assert np.abs(np.diff(w, axis=0) / DT).max() < 100.0
+
+
+def test_noise_bursts_are_reproducible_and_abrupt():
+    spec = {"type": "velocities", "linear": [[0, [0.1, 0, 0]]], "noise": {"seed": 4, "bursts": 3}}
+    a = make_motion(spec, P.IDENTITY, 200, DT)
+    b = make_motion(spec, P.IDENTITY, 200, DT)
+    clean = make_motion({"type": "velocities", "linear": [[0, [0.1, 0, 0]]]}, P.IDENTITY, 200, DT)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - clean).max() > 1e-3
+
+
+def test_bad_motion_specs_give_clear_errors():
+    with pytest.raises(ConfigError, match="unknown; choose one of"):
+        make_motion({"type": "wobble"}, P.IDENTITY, 10, DT)
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        make_motion({"type": "spin", "sped": 3}, P.IDENTITY, 10, DT)

@@ -1,0 +1,29 @@
+import pytest
+
+from fluidmanip.config import dump_yaml, from_dict, load_yaml
+from fluidmanip.errors import ConfigError
+from fluidmanip.groundtruth.params import PBFParams
+from fluidmanip.scenes.config import SceneConfig
+
+
+def test_round_trip_and_unknown_keys(tmp_path):
+    p = PBFParams(substeps=8, gravity=(0.0, 0.0, -1.0))
+    path = tmp_path / "p.yaml"
+    path.write_text(dump_yaml(p))
+    assert load_yaml(PBFParams, path) == p
+    with pytest.raises(ConfigError, match="unknown key.*substep"):
+        from_dict(PBFParams, {"substep": 3})
+    with pytest.raises(ConfigError, match="expected an integer"):
+        from_dict(PBFParams, {"substeps": "many"})
+    with pytest.raises(ConfigError, match="friction must lie"):
+        from_dict(PBFParams, {"friction": 3.0})
+
+
+def test_nested_scene_config_and_missing_keys():
+    cfg = from_dict(SceneConfig, {"name": "s", "objects": [{"name": "a", "mesh": "vase", "position": [0, 0, 1]}],
+                                  "liquid": [{"container": "a", "particles": 10}]})
+    assert cfg.objects[0].position == (0.0, 0.0, 1.0) and cfg.liquid[0].particles == 10
+    with pytest.raises(ConfigError, match=r"objects\[0\]: missing required key\(s\) mesh"):
+        from_dict(SceneConfig, {"name": "s", "objects": [{"name": "a"}], "liquid": []})
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_yaml(SceneConfig, "/nonexistent.yaml")
