@@ -169,3 +169,36 @@ def closest_points(body: BodyMesh, pose: np.ndarray, points: np.ndarray, max_dis
 def posed_vertices(vertices: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """Body-frame vertices ``[V, 3]`` moved to the world by ``pose`` ``[7]``."""
     return P.apply(pose, vertices)
+
+
+
+def closest_faces(body: BodyMesh, pose, points, max_dist: float):
+    """Discrete part of a closest-point query for torch ``points`` ``[N, 3]``, run on their device.
+
+    Returns ``(face [N] int64, uv [N, 2], signed_distance [N])`` tensors, face ``-1`` where nothing lies
+    within ``max_dist`` (see :func:`closest_points` for ``uv``). No gradients flow through it: callers
+    rebuild the closest point from the face and barycentric weights with posed vertices.
+    ``pose`` is a ``[7]`` array or tensor; ``body`` must live on the points' device.
+    """
+    import torch
+
+    n = points.shape[0]
+    device = points.device
+    pts = points.detach().to(torch.float32).contiguous()
+    out_p = torch.empty((n, 3), dtype=torch.float32, device=device)
+    out_n = torch.empty((n, 3), dtype=torch.float32, device=device)
+    out_d = torch.empty(n, dtype=torch.float32, device=device)
+    out_f = torch.empty(n, dtype=torch.int32, device=device)
+    out_uv = torch.empty((n, 2), dtype=torch.float32, device=device)
+    if hasattr(pose, "detach"):
+        pose = pose.detach().cpu().double().numpy()
+    if n:
+        wp.launch(
+            _closest_kernel,
+            dim=n,
+            inputs=[body.id, pose_to_transform(pose), wp.from_torch(pts, dtype=wp.vec3), float(max_dist)],
+            outputs=[wp.from_torch(out_p, dtype=wp.vec3), wp.from_torch(out_n, dtype=wp.vec3), wp.from_torch(out_d),
+                     wp.from_torch(out_f), wp.from_torch(out_uv, dtype=wp.vec2)],
+            device=body.device,
+        )
+    return out_f.long(), out_uv, out_d

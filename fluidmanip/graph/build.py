@@ -1,0 +1,241 @@
+"""Graph building: a pure, parameter-free function of particle positions, object poses and meshes.
+
+Node sets (§3 of the paper): liquid particles ``liquid`` [N], one virtual node per rigid object at
+its centre of mass ``object`` [Q], and the surface vertices of every object ``mesh`` [M].
+Edge sets, each ``(receivers, senders, features)``; a message flows from sender to receiver:
+
+* ``ll``  liquid -> liquid, particles closer than ``r_liquid``: ``[x_s - x_r, |x_s - x_r|]``;
+* ``ol``  object -> liquid, at most one per particle and object, when the closest surface point
+  ``c`` is closer than ``r_object``: ``[c - p, c - p_o, |c - p|, |c - p_o|]`` (eq. 1), plus, with
+  ``surface_velocity``, the velocity of ``c`` relative to the particle ``v_o + w x (c - p_o) - v_p``;
+* ``om``  object -> its mesh vertices: ``[m - p_o, |m - p_o|]``; ``mo`` the reverse: ``[p_o - m, |.|]``.
+
+Time convention: the state at frame t is the particle positions ``x[t-5..t]`` and the object poses
+``u[t-4..t+1]``: the objects' poses at t+1 are the control that moves the liquid from t to t+1, so
+object geometry (closest points, vertices) is taken at t+1 and the object velocity history ends
+with the step t -> t+1. Velocities are displacements per frame (metres / frame, rad / frame).
+
+Node features: liquid ``[N, 3H]`` (the last H = 5 velocities, newest first); mesh ``[M, 3H + 2]``
+(vertex velocities, then the one-hot kinematic / stationary type of its object); object
+``[Q, 6H + 2]`` (linear and angular velocity per step, newest first, then the one-hot type).
+
+Gradients flow from every feature to the particle positions and the object poses: the BVH picks
+the closest face and barycentric weights (a discrete choice, held fixed), and the closest point is
+rebuilt in torch from the posed vertices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.geometry.query import BodyMesh, closest_faces
+from fluidmanip.graph.neighbors import radius_pairs, warp_device
+
+HISTORY = 5
+
+EDGE_TYPES = ("ll", "ol", "om", "mo")
+
+
+@dataclass(eq=False)
+class SceneMeshes:
+    """Static per-scene object data on one device.
+
+    Attributes:
+        vertices: per object ``[K_i, 3]`` body-frame vertices (m).
+        faces: per object ``[F_i, 3]`` int64.
+        kinematic: ``[Q]`` bool.
+        com: ``[Q, 3]`` body-frame centres of mass (volume centroids).
+        bodies: per object a Warp BVH (:class:`BodyMesh`) on the same device.
+    """
+
+    vertices: list[torch.Tensor]
+    faces: list[torch.Tensor]
+    kinematic: torch.Tensor
+    com: torch.Tensor
+    bodies: list[BodyMesh] = field(repr=False)
+
+    @classmethod
+    def from_arrays(cls, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, device="cpu", dtype=torch.float32):
+        import trimesh
+
+        device = torch.device(device)
+        verts, faces, coms, bodies = [], [], [], []
+        for v, f in meshes:
+            m = trimesh.Trimesh(np.asarray(v, np.float64), np.asarray(f), process=False)
+            com = m.center_mass if m.is_volume else m.vertices.mean(0)
+            verts.append(torch.as_tensor(np.asarray(v), dtype=dtype, device=device))
+            faces.append(torch.as_tensor(np.asarray(f), dtype=torch.int64, device=device))
+            coms.append(torch.as_tensor(com, dtype=dtype, device=device))
+            bodies.append(BodyMesh(v, f, device=warp_device(device)))
+        com = torch.stack(coms) if coms else torch.zeros((0, 3), dtype=dtype, device=device)
+        return cls(verts, faces, torch.as_tensor(np.asarray(kinematic, bool), device=device), com, bodies)
+
+    @property
+    def num_objects(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def vertex_counts(self) -> list[int]:
+        return [len(v) for v in self.vertices]
+
+
+@dataclass(eq=False)
+class Graph:
+    """A (possibly batched) input graph.
+
+    Attributes:
+        nodes: ``{"liquid": [N, F_l], "object": [Q, F_o], "mesh": [M, F_m]}`` features.
+        edges: ``{type: (receivers [E], senders [E], features [E, F_e])}`` for the types in ``EDGE_TYPES``.
+        sizes: ``{"liquid": [...], "object": [...], "mesh": [...]}`` node counts per member graph.
+    """
+
+    nodes: dict[str, torch.Tensor]
+    edges: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
+    sizes: dict[str, list[int]]
+
+    @property
+    def num_liquid(self) -> int:
+        return self.nodes["liquid"].shape[0]
+
+
+EDGE_NODES = {"ll": ("liquid", "liquid"), "ol": ("liquid", "object"), "om": ("mesh", "object"), "mo": ("object", "mesh")}
+"""Edge type -> (receiver node set, sender node set)."""
+
+
+def _one_hot(kinematic: torch.Tensor, dtype) -> torch.Tensor:
+    return torch.stack([kinematic, ~kinematic], -1).to(dtype)
+
+
+def _with_norm(d: torch.Tensor) -> torch.Tensor:
+    return torch.cat([d, torch.linalg.norm(d, dim=-1, keepdim=True)], -1)
+
+
+def closest_on_feature(p: torch.Tensor, tri: torch.Tensor, uv: torch.Tensor, tol: float = 1e-5) -> torch.Tensor:
+    """Closest point to ``p`` ``[E, 3]`` on the face, edge or vertex of triangles ``tri`` ``[E, 3, 3]`` that the
+    BVH's barycentric weights ``uv`` ``[E, 2]`` (weights of vertices 0 and 1) select.
+
+    The selection (which feature) is the discrete choice and stays fixed; the point itself is an exact,
+    differentiable projection of ``p`` onto that feature, so its gradients with respect to both the
+    particle and the posed vertices agree with finite differences wherever the choice does not change.
+    """
+    w = torch.stack([uv[:, 0], uv[:, 1], 1.0 - uv[:, 0] - uv[:, 1]], -1)
+    zero = w < tol
+    nz = zero.sum(-1)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = torch.linalg.cross(b - a, c - a, dim=-1)
+    n = n / torch.linalg.norm(n, dim=-1, keepdim=True).clamp_min(1e-30)
+    on_face = p - n * ((p - a) * n).sum(-1, keepdim=True)
+    # On an edge: the two vertices whose weights are not zero; with vertex k's weight zero they are k+1, k+2.
+    k = torch.argmax(zero.to(torch.int64), -1)
+    idx = torch.arange(p.shape[0], device=p.device)
+    e0, e1 = tri[idx, (k + 1) % 3], tri[idx, (k + 2) % 3]
+    d = e1 - e0
+    t = ((p - e0) * d).sum(-1, keepdim=True) / (d * d).sum(-1, keepdim=True).clamp_min(1e-30)
+    on_edge = e0 + t.clamp(0.0, 1.0) * d
+    vertex = tri[idx, torch.argmax(w, -1)]
+    return torch.where((nz == 0)[:, None], on_face, torch.where((nz == 1)[:, None], on_edge, vertex))
+
+
+def build_graph(
+    positions: torch.Tensor,
+    poses: torch.Tensor,
+    meshes: SceneMeshes,
+    r_liquid: float,
+    r_object: float,
+    mesh_nodes: bool = True,
+    surface_velocity: bool = False,
+) -> Graph:
+    """The input graph of one scene at frame t.
+
+    Args:
+        positions: ``[H + 1, N, 3]`` particle positions at frames t-H .. t (oldest first), world, m.
+        poses: ``[H + 1, Q, 7]`` object poses at frames t-H+1 .. t+1 (oldest first).
+        meshes: the scene's static object data (same device).
+        r_liquid: liquid-liquid connectivity radius (m).
+        r_object: liquid-object connectivity radius (m), on the particle-to-surface distance.
+        mesh_nodes: build the mesh node set and the om / mo edges (the Full model); False gives the
+            Ablated model's graph (mesh nodes and edges empty).
+        surface_velocity: append the closest surface point's velocity relative to the particle to ``ol``.
+    """
+    dtype, device = positions.dtype, positions.device
+    h = positions.shape[0] - 1
+    q = meshes.num_objects
+    x = positions[-1]
+    vel = positions[1:] - positions[:-1]  # [H, N, 3], oldest first
+    liquid = vel.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * h)
+
+    recv, send = radius_pairs(x, r_liquid)
+    ll = (recv, send, _with_norm(x[send] - x[recv]))
+
+    pose_now = poses[-1]  # [Q, 7], pose at t+1
+    com_world = TP.apply(pose_now, meshes.com) if q else torch.zeros((0, 3), dtype=dtype, device=device)
+    lin, ang = TP.velocities(poses[:-1], poses[1:])  # [H, Q, 3] each
+    kin = _one_hot(meshes.kinematic, dtype)
+    if q:
+        obj_vel = torch.cat([lin, ang], -1).flip(0).permute(1, 0, 2).reshape(q, 6 * h)
+        obj_feat = torch.cat([obj_vel, kin], -1)
+    else:
+        obj_feat = torch.zeros((0, 6 * h + 2), dtype=dtype, device=device)
+
+    ol_recv, ol_send, ol_feat = [], [], []
+    for k in range(q):
+        face, uv, _ = closest_faces(meshes.bodies[k], pose_now[k], x, r_object)
+        hit = torch.nonzero(face >= 0).squeeze(1)
+        if hit.numel() == 0:
+            continue
+        tri = TP.apply(pose_now[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
+        p = x[hit]
+        c = closest_on_feature(p, tri, uv[hit])
+        feats = [c - p, c - com_world[k], torch.linalg.norm(c - p, dim=-1, keepdim=True),
+                 torch.linalg.norm(c - com_world[k], dim=-1, keepdim=True)]
+        if surface_velocity:
+            v_c = lin[-1, k] + torch.linalg.cross(ang[-1, k].expand_as(c), c - com_world[k], dim=-1)
+            feats.append(v_c - vel[-1, hit])
+        ol_recv.append(hit)
+        ol_send.append(torch.full_like(hit, k))
+        ol_feat.append(torch.cat(feats, -1))
+    f_ol = 8 + (3 if surface_velocity else 0)
+    if ol_recv:
+        ol = (torch.cat(ol_recv), torch.cat(ol_send), torch.cat(ol_feat))
+    else:
+        ol = (torch.zeros(0, dtype=torch.int64, device=device),) * 2 + (torch.zeros((0, f_ol), dtype=dtype, device=device),)
+
+    empty_idx = torch.zeros(0, dtype=torch.int64, device=device)
+    if mesh_nodes and q:
+        mesh_hist = torch.cat([TP.apply(poses[:, k:k + 1], meshes.vertices[k]) for k in range(q)], 1)  # [H+1, M, 3]
+        mvel = mesh_hist[1:] - mesh_hist[:-1]
+        owner = torch.cat([torch.full((len(v),), k, dtype=torch.int64, device=device) for k, v in enumerate(meshes.vertices)])
+        mesh_feat = torch.cat([mvel.flip(0).permute(1, 0, 2).reshape(-1, 3 * h), kin[owner]], -1)
+        m_idx = torch.arange(owner.numel(), device=device)
+        rel = mesh_hist[-1] - com_world[owner]
+        om = (m_idx, owner, _with_norm(rel))
+        mo = (owner, m_idx, _with_norm(-rel))
+    else:
+        mesh_feat = torch.zeros((0, 3 * h + 2), dtype=dtype, device=device)
+        om = mo = (empty_idx, empty_idx, torch.zeros((0, 4), dtype=dtype, device=device))
+    nodes = {"liquid": liquid, "object": obj_feat, "mesh": mesh_feat}
+    return Graph(nodes, {"ll": ll, "ol": ol, "om": om, "mo": mo},
+                 {k: [v.shape[0]] for k, v in nodes.items()})
+
+
+def batch_graphs(graphs: list[Graph]) -> Graph:
+    """One disjoint graph from several: node sets concatenated, edge indices offset."""
+    if len(graphs) == 1:
+        return graphs[0]
+    nodes = {k: torch.cat([g.nodes[k] for g in graphs]) for k in graphs[0].nodes}
+    offsets = {k: np.cumsum([0] + [g.nodes[k].shape[0] for g in graphs[:-1]]).tolist() for k in nodes}
+    edges = {}
+    for et, (rset, sset) in EDGE_NODES.items():
+        rs, ss, fs = [], [], []
+        for i, g in enumerate(graphs):
+            r, s, f = g.edges[et]
+            rs.append(r + offsets[rset][i])
+            ss.append(s + offsets[sset][i])
+            fs.append(f)
+        edges[et] = (torch.cat(rs), torch.cat(ss), torch.cat(fs))
+    sizes = {k: [n for g in graphs for n in g.sizes[k]] for k in nodes}
+    return Graph(nodes, edges, sizes)
