@@ -96,6 +96,51 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from fluidmanip.config import load_yaml
+    from fluidmanip.training.config import TrainConfig
+
+    cfg = load_yaml(TrainConfig, args.config)
+    if args.nproc_per_node > 1 or args.nnodes > 1:
+        # Re-launch this command under torchrun; each process runs the single-process path below.
+        from torch.distributed.run import main as torchrun
+
+        cmd = [f"--nproc-per-node={args.nproc_per_node}", f"--nnodes={args.nnodes}", f"--node-rank={args.node_rank}",
+               f"--master-addr={args.master_addr}", f"--master-port={args.master_port}", "-m", "fluidmanip.cli", "train",
+               "--config", str(args.config)] + (["--resume"] if args.resume else []) + \
+            ([f"--stop-after={args.stop_after}"] if args.stop_after else [])
+        torchrun(cmd)
+        return 0
+    from fluidmanip.training.train import train
+
+    result = train(cfg, resume=args.resume, progress=not args.quiet, stop_after=args.stop_after)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(result.checkpoint)
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    from fluidmanip.rollout import rollout_file
+    from fluidmanip.training.checkpoint import simulator_from_checkpoint
+
+    sim, ckpt = simulator_from_checkpoint(args.checkpoint, args.device)
+    out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
+                       episodes=args.episodes, frames=args.frames, progress=not args.quiet)
+    print(out)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from fluidmanip.evaluation.evaluate import evaluate_file, markdown, write_report
+
+    result = evaluate_file(args.rollouts, leaks=not args.no_leaks)
+    paths = write_report(result, args.out or Path(args.rollouts).parent, Path(args.rollouts).stem)
+    print(markdown(result))
+    for p in paths:
+        print(p)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -132,6 +177,34 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", type=int, nargs="*", default=None, help="snapshot frames (default: 5 evenly spaced)")
     r.add_argument("--stride", type=int, default=2, help="video frame stride")
     r.set_defaults(func=cmd_render)
+
+    t = sub.add_parser("train", help="train a learned simulator (one process, or several through torchrun)")
+    t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/config.py)")
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    t.add_argument("--nproc-per-node", type=int, default=1, help="processes (GPUs) per node, launched with torchrun")
+    t.add_argument("--nnodes", type=int, default=1)
+    t.add_argument("--node-rank", type=int, default=0)
+    t.add_argument("--master-addr", default="127.0.0.1")
+    t.add_argument("--master-port", type=int, default=29500)
+    t.add_argument("--stop-after", type=int, default=None, help="end this run after N total steps (resume later)")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=cmd_train)
+
+    ro = sub.add_parser("rollout", help="roll a checkpoint out on the episodes of a file")
+    ro.add_argument("--checkpoint", required=True, type=Path)
+    ro.add_argument("--data", required=True, type=Path)
+    ro.add_argument("--out", required=True, type=Path)
+    ro.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
+    ro.add_argument("--frames", type=int, default=None, help="limit the rollout length")
+    ro.add_argument("--device", default="cpu")
+    ro.add_argument("--quiet", action="store_true")
+    ro.set_defaults(func=cmd_rollout)
+
+    ev = sub.add_parser("evaluate", help="Chamfer, MSE and leaks of a rollout file (JSON, markdown, PNG)")
+    ev.add_argument("rollouts", type=Path)
+    ev.add_argument("--out", type=Path, default=None, help="report folder (default: next to the rollout file)")
+    ev.add_argument("--no-leaks", action="store_true", help="skip the (slower) leak count")
+    ev.set_defaults(func=cmd_evaluate)
 
     d = sub.add_parser("demo", help="generate a short pour and render it to ./demo-out")
     d.add_argument("--out", default="demo-out")

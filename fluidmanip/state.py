@@ -7,7 +7,7 @@ visualisation and control are written once against it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -23,12 +23,17 @@ class State:
         velocities: ``[N, 3]`` float32 particle velocities (m/s).
         poses: ``[Q, 7]`` float64 object poses at this frame (see :mod:`fluidmanip.geometry.pose`).
         frame: frame index (0 is the first recorded frame).
+        history: learned simulators only: ``[H + 1, N, 3]`` positions at frames t-H .. t (the last is
+            ``positions``); arrays may be torch tensors there, so gradients can flow through a rollout.
+        pose_history: learned simulators only: ``[H, Q, 7]`` poses at frames t-H+1 .. t.
     """
 
-    positions: np.ndarray
-    velocities: np.ndarray
-    poses: np.ndarray
+    positions: Any
+    velocities: Any
+    poses: Any
     frame: int = 0
+    history: Any = None
+    pose_history: Any = None
 
 
 class Simulator(Protocol):

@@ -1,4 +1,7 @@
 import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
@@ -28,3 +31,15 @@ def closed_box():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """Two 30-frame episodes of a sloshing box (file meshes), generated once."""
+    from fluidmanip.data.generate import generate
+    from learned_fixtures import write_tiny_scene
+
+    d = tmp_path_factory.mktemp("tiny")
+    scene = write_tiny_scene(d)
+    generate(str(scene), 2, 0, d / "tiny.h5", progress=False)
+    return d / "tiny.h5"

@@ -1,0 +1,91 @@
+"""Training windows from episode files, with random-walk input noise.
+
+A window at frame t holds positions at frames t-H .. t+1 (H + 1 inputs and the target frame) and
+poses at t-H+1 .. t+1. Objects' poses are given, never noised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fluidmanip.data.episodes import EpisodeFile
+from fluidmanip.errors import DataError
+from fluidmanip.graph.build import HISTORY, SceneMeshes
+from fluidmanip.integrator import acceleration
+
+
+@dataclass(eq=False)
+class Window:
+    positions: torch.Tensor  # [H + 2, N, 3]: inputs t-H .. t, then the target t+1
+    poses: torch.Tensor  # [H + 1, Q, 7]: t-H+1 .. t+1
+    meshes: SceneMeshes
+
+
+class EpisodeSet:
+    """Episodes of one or more files held in memory, with their meshes on ``device``."""
+
+    def __init__(self, paths: list[str | Path], device: str | torch.device = "cpu", max_episodes: int | None = None):
+        self.device = torch.device(device)
+        self.positions: list[torch.Tensor] = []
+        self.poses: list[torch.Tensor] = []
+        self.meshes: list[SceneMeshes] = []
+        self.spacing: float | None = None
+        cache: dict[tuple, SceneMeshes] = {}
+        for path in paths:
+            with EpisodeFile(path) as ef:
+                spacing = float(ef.meta["spacing"])
+                if self.spacing is not None and abs(spacing - self.spacing) > 1e-12:
+                    raise DataError(f"{path} has particle spacing {spacing}, other files {self.spacing}; train on one spacing")
+                self.spacing = spacing
+                for name in ef.names:
+                    if max_episodes is not None and len(self.positions) >= max_episodes:
+                        break
+                    ep = ef.load(name)
+                    if ep.positions.shape[0] < HISTORY + 2:
+                        raise DataError(f"{path} episode {name} has {ep.positions.shape[0]} frames; at least {HISTORY + 2} are needed")
+                    key = (str(path),) + tuple((o.mesh, o.kinematic) for o in ep.objects)
+                    if key not in cache:
+                        cache[key] = SceneMeshes.from_arrays([ep.mesh_of(k) for k in range(len(ep.objects))],
+                                                             [o.kinematic for o in ep.objects], device=self.device)
+                    self.positions.append(torch.as_tensor(ep.positions, device=self.device))
+                    self.poses.append(torch.as_tensor(ep.poses, dtype=torch.float32, device=self.device))
+                    self.meshes.append(cache[key])
+        if not self.positions:
+            raise DataError(f"no complete episodes in {', '.join(map(str, paths))}")
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    def frames(self, i: int) -> int:
+        return self.positions[i].shape[0]
+
+    def window(self, i: int, t: int) -> Window:
+        """The window of episode ``i`` at frame ``t`` (``H <= t <= T - 2``)."""
+        return Window(self.positions[i][t - HISTORY:t + 2], self.poses[i][t - HISTORY + 1:t + 2], self.meshes[i])
+
+    def sample(self, rng: np.random.Generator) -> tuple[int, int]:
+        i = int(rng.integers(len(self)))
+        return i, int(rng.integers(HISTORY, self.frames(i) - 1))
+
+
+def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
+
+    Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
+    the history, so the last input velocity has noise of std ``noise_std``. The target is the
+    acceleration that takes the noisy last position to the true next position plus the last
+    position's noise, so the model learns to undo velocity noise rather than to drift with it.
+    """
+    x = w.positions[:-1]
+    target = w.positions[-1]
+    h = x.shape[0] - 1
+    if noise_std > 0:
+        vel_noise = torch.randn(x[1:].shape, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * (noise_std / h**0.5)
+        pos_noise = torch.cat([torch.zeros_like(x[:1]), vel_noise.cumsum(0)], 0)
+        x = x + pos_noise
+        target = target + pos_noise[-1]
+    return x, acceleration(target, x[-1], x[-2])

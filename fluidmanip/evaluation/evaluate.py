@@ -1,0 +1,97 @@
+"""`fluidmanip evaluate ROLLOUTS`: metrics of a rollout file as JSON, a markdown table and a PNG.
+
+Per episode: the mean Chamfer distance over the predicted frames (frames H+1 .. T-1; the first
+H + 1 frames are copied from the ground truth), the step-wise Chamfer curve, the position MSE, and
+the fraction of particles inside a solid wall (leaks) at the last frame, for the prediction and
+for the ground truth. Distances are reported in millimetres.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fluidmanip.evaluation.metrics import chamfer_curve, leak_fraction, position_mse
+from fluidmanip.geometry.query import BodyMesh
+
+HISTORY = 5  # frames 0..H are ground truth in every rollout
+
+
+def _str(x) -> str:
+    return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
+    """Metrics of every episode of a rollout file, and their mean and std."""
+    from fluidmanip.rollout import open_rollouts
+
+    rows = []
+    with open_rollouts(path) as f:
+        for name in sorted(f["episodes"]):
+            g = f["episodes"][name]
+            true, pred, poses = g["positions"][()], g["predicted"][()], g["poses"][()]
+            curve = chamfer_curve(pred, true)
+            row = {
+                "episode": name,
+                "scene": _str(g.attrs.get("scene", "")),
+                "model": _str(g.attrs.get("model", "")),
+                "particles": int(true.shape[1]),
+                "frames": int(true.shape[0]),
+                "chamfer_mm": float(np.mean(curve[HISTORY + 1:]) * 1e3) if len(curve) > HISTORY + 1 else float("nan"),
+                "position_rmse_mm": float(np.sqrt(np.mean(position_mse(pred, true)[HISTORY + 1:])) * 1e3),
+                "ms_per_step": float(g.attrs.get("ms_per_step", float("nan"))),
+                "chamfer_curve_mm": (curve * 1e3).tolist(),
+            }
+            if leaks:
+                names = [_str(m) for m in g.attrs["object_meshes"]]
+                planes = [bool(p) for p in g.attrs["object_plane"]]
+                bodies = [None if p else BodyMesh(f["meshes"][m]["vertices"][()], f["meshes"][m]["faces"][()])
+                          for m, p in zip(names, planes)]
+                last = slice(len(true) - 1, len(true))
+                row["leak_fraction_predicted"] = float(leak_fraction(pred[last], poses[last], bodies, planes)[0])
+                row["leak_fraction_ground_truth"] = float(leak_fraction(true[last], poses[last], bodies, planes)[0])
+            rows.append(row)
+    scores = np.array([r["chamfer_mm"] for r in rows])
+    return {
+        "file": str(path),
+        "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
+        "chamfer_mm_mean": float(np.nanmean(scores)),
+        "chamfer_mm_std": float(np.nanstd(scores)),
+        "ms_per_step_mean": float(np.nanmean([r["ms_per_step"] for r in rows])),
+        "episodes": rows,
+    }
+
+
+def markdown(result: dict) -> str:
+    lines = ["| episode | scene | N | Chamfer (mm) | RMSE (mm) | leaks pred | leaks GT | ms/step |", "|---|---|---|---|---|---|---|---|"]
+    for r in result["episodes"]:
+        lines.append(f"| {r['episode']} | {r['scene']} | {r['particles']} | {r['chamfer_mm']:.2f} | {r['position_rmse_mm']:.2f} | "
+                     f"{r.get('leak_fraction_predicted', float('nan')):.3f} | {r.get('leak_fraction_ground_truth', float('nan')):.3f} | "
+                     f"{r['ms_per_step']:.1f} |")
+    lines.append(f"| **mean ± std** | | | **{result['chamfer_mm_mean']:.2f} ± {result['chamfer_mm_std']:.2f}** | | | | "
+                 f"{result['ms_per_step_mean']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(result: dict, out_dir: str | Path, stem: str = "evaluation") -> list[Path]:
+    """``stem.json``, ``stem.md`` and ``stem.png`` (step-wise Chamfer, median and MAD band) in ``out_dir``."""
+    from fluidmanip.viz.render import plot_curves
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.md", out_dir / f"{stem}.png"]
+    for p, text in ((paths[0], json.dumps(result, indent=1)), (paths[1], markdown(result))):
+        tmp = p.with_name(p.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, p)
+    length = min(len(r["chamfer_curve_mm"]) for r in result["episodes"])
+    curves = np.array([r["chamfer_curve_mm"][:length] for r in result["episodes"]])
+    med = np.median(curves, 0)
+    mad = np.median(np.abs(curves - med), 0)
+    label = result["episodes"][0]["model"] or "model"
+    plot_curves(paths[2], {label: curves.mean(0)}, {label: (np.maximum(med - mad, 0), med + mad)}, xlabel="frame",
+                ylabel="Chamfer distance (mm)", title="step-wise Chamfer (mean; band: median ± MAD)")
+    return paths

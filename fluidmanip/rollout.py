@@ -1,0 +1,109 @@
+"""Rollouts of the learned simulator on recorded episodes, written to files for evaluation and viz.
+
+A rollout starts from the ground truth's first H + 1 frames (the velocity history the model needs)
+and then feeds the model its own predictions, with the objects' recorded poses as controls.
+
+Rollout files share the episode schema (:mod:`fluidmanip.data.episodes`) with
+``format = "fluidmanip.rollouts"``; each episode group also holds ``predicted`` ``[T, N, 3]``
+float32 and the attributes ``model``, ``checkpoint`` and ``ms_per_step``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+
+from fluidmanip.data import episodes as E
+from fluidmanip.graph.build import HISTORY
+from fluidmanip.simulator import LearnedSimulator
+
+ROLLOUT_FORMAT = "fluidmanip.rollouts"
+
+
+@torch.no_grad()
+def rollout(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
+            progress: bool = False) -> tuple[np.ndarray, float]:
+    """Predicted positions ``[T, N, 3]`` (the first H + 1 frames copied from ``positions``) and ms per step.
+
+    ``sim`` must already hold the episode's meshes (:meth:`LearnedSimulator.set_meshes`).
+    """
+    frames = min(frames or len(positions), len(positions))
+    hist = torch.as_tensor(positions[:HISTORY + 1], dtype=torch.float32, device=sim.device)
+    state = sim.init_from(hist, torch.as_tensor(poses[1:HISTORY + 1], dtype=torch.float32, device=sim.device), HISTORY)
+    out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
+    out[:HISTORY + 1] = positions[:HISTORY + 1]
+    steps = range(HISTORY + 1, frames)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc="rollout", unit="step", leave=False)
+    t0 = time.perf_counter()
+    for t in steps:
+        state = sim.step(state, poses[t])
+        out[t] = state.positions.cpu().numpy()
+    if sim.device.type == "cuda":
+        torch.cuda.synchronize()
+    ms = 1000.0 * (time.perf_counter() - t0) / max(frames - HISTORY - 1, 1)
+    return out, ms
+
+
+def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
+                 episodes: list[int] | None = None, frames: int | None = None, progress: bool = True) -> Path:
+    """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
+    try:
+        with E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
+            meta = ef.meta
+            E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
+            f.attrs["format"] = ROLLOUT_FORMAT
+            f.attrs["source"] = str(data)
+            names = ef.names if episodes is None else [ef.names[i] for i in episodes]
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(names, desc=f"rollout {Path(data).name}", unit="episode")
+            for name in bar or names:
+                ep = ef.load(name)
+                sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects])
+                pred, ms = rollout(sim, ep.positions, ep.poses, frames)
+                n = len(pred)
+                E.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,
+                                {k: v for k, v in ep.attrs.items() if k in ("seed", "config", "scene")})
+                g = f["episodes"][name]
+                g.create_dataset("predicted", data=pred, compression="gzip", compression_opts=1, shuffle=True)
+                g.attrs["model"] = model_name
+                g.attrs["checkpoint"] = checkpoint
+                g.attrs["ms_per_step"] = ms
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return out
+
+
+def open_rollouts(path: str | Path) -> h5py.File:
+    """Open a rollout file (clear errors for other files)."""
+    from fluidmanip.errors import DataError
+
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f"{path} does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        raise DataError(f"{path} is not a readable HDF5 file") from None
+    fmt = f.attrs.get("format", "")
+    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    if fmt != ROLLOUT_FORMAT:
+        f.close()
+        raise DataError(f"{path} is not a rollout file (format {fmt!r}); make one with `fluidmanip rollout`")
+    return f
+

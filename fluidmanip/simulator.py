@@ -1,0 +1,88 @@
+"""The learned simulator: graph building + network + integrator behind the simulator contract.
+
+``X[t+1] = s_theta(X[t], U[t])``: :meth:`LearnedSimulator.step` takes the objects' poses at the next
+frame as controls, builds the graph from the last ``H + 1`` positions and ``H + 1`` poses, asks the
+network for a normalized acceleration, de-normalizes it and integrates (semi-implicit Euler).
+Tensors stay on the model's device; a rollout is differentiable end to end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from fluidmanip.graph.build import HISTORY, SceneMeshes, batch_graphs, build_graph
+from fluidmanip.integrator import next_position
+from fluidmanip.scenes.scene import Scene
+from fluidmanip.state import State
+
+
+@dataclass(frozen=True)
+class GraphSettings:
+    """How a model's graphs are built (saved in checkpoints)."""
+
+    r_liquid: float  # liquid-liquid radius (m)
+    r_object: float  # liquid-object radius (m)
+    mesh_nodes: bool = True  # mesh nodes and object-mesh edges (Full) or not (Ablated)
+    surface_velocity: bool = False  # surface-point velocity in liquid-object edges
+
+
+def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
+    return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
+                       settings.surface_velocity)
+
+
+class LearnedSimulator:
+    """``init(scene) -> State`` and ``step(state, controls) -> State`` around a trained network.
+
+    Args:
+        model: a network from :mod:`fluidmanip.models` (its ``target`` normalizer de-normalizes outputs).
+        settings: graph settings the model was trained with.
+        device: torch device of the model.
+    """
+
+    def __init__(self, model: torch.nn.Module, settings: GraphSettings, device: str | torch.device = "cpu"):
+        self.model = model
+        self.settings = settings
+        self.device = torch.device(device)
+        self.meshes: SceneMeshes | None = None
+
+    def set_meshes(self, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic) -> None:
+        self.meshes = SceneMeshes.from_arrays(meshes, kinematic, device=self.device)
+
+    def init(self, scene: Scene) -> State:
+        """Frame 0 from the scene's initial particles, at rest (a zero-velocity history)."""
+        self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects])
+        x = torch.as_tensor(np.asarray(scene.particles), dtype=torch.float32, device=self.device)
+        u = torch.as_tensor(np.asarray(scene.poses[0]), dtype=torch.float32, device=self.device)
+        return self.init_from(x.expand(HISTORY + 1, *x.shape), u.expand(HISTORY, *u.shape))
+
+    def init_from(self, positions: torch.Tensor, poses: torch.Tensor, frame: int = 0) -> State:
+        """A state from known history: positions ``[H + 1, N, 3]`` (frames t-H .. t), poses ``[H, Q, 7]`` (t-H+1 .. t)."""
+        positions = torch.as_tensor(positions, dtype=torch.float32, device=self.device)
+        poses = torch.as_tensor(poses, dtype=torch.float32, device=self.device)
+        return State(positions[-1], positions[-1] - positions[-2], poses[-1], frame, positions, poses)
+
+    def acceleration(self, states: list[State], controls: list[torch.Tensor], meshes: list[SceneMeshes]) -> list[torch.Tensor]:
+        """Accelerations ``[N_i, 3]`` (m / frame^2) for several scenes at once (one disjoint graph)."""
+        graphs = []
+        for s, c, m in zip(states, controls, meshes):
+            poses = torch.cat([s.pose_history, torch.as_tensor(c, dtype=s.pose_history.dtype, device=self.device)[None]], 0)
+            graphs.append(make_graph(self.settings, s.history, poses, m))
+        g = batch_graphs(graphs)
+        a = self.model.target.inverse(self.model(g))
+        return list(torch.split(a, g.sizes["liquid"]))
+
+    def step(self, state: State, controls) -> State:
+        """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
+        controls = torch.as_tensor(controls, dtype=torch.float32, device=self.device)
+        if controls.shape != state.pose_history.shape[1:]:
+            raise ValueError(f"controls must have shape {tuple(state.pose_history.shape[1:])}, got {tuple(controls.shape)}")
+        (a,) = self.acceleration([state], [controls], [self.meshes])
+        hist = state.history
+        x_next = next_position(hist[-1], hist[-2], a)
+        history = torch.cat([hist[1:], x_next[None]], 0)
+        poses = torch.cat([state.pose_history[1:], controls[None]], 0)
+        return State(x_next, x_next - hist[-1], controls, state.frame + 1, history, poses)

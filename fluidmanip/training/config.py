@@ -1,0 +1,35 @@
+"""Training configuration (YAML at the command line, plain arguments inside)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on; saved next to its outputs and inside every checkpoint."""
+
+    train: tuple[str, ...]  # training episode files (HDF5 from `fluidmanip generate`)
+    valid: str | None = None  # validation episode file (one-step error and a short rollout's Chamfer)
+    out: str = "runs/model"  # output folder: checkpoints, TensorBoard logs, the resolved config
+    model: str = "full"  # model registry name (fluidmanip.models.registry)
+    latent: int = 128  # latent width and MLP hidden width (paper: 128)
+    processor_steps: int = 10  # message-passing blocks P (paper: 10)
+    mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
+    r_liquid: float = 1.5  # liquid-liquid radius in particle spacings (18 neighbours in the bulk lattice)
+    r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
+    surface_velocity: bool = False  # add the closest surface point's relative velocity to liquid-object edges
+    noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 at r_l = 0.12, i.e. 1.5 spacings)
+    batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
+    steps: int = 2000  # gradient steps (paper: 2M)
+    lr_init: float = 1.0e-4  # learning rate at step 0
+    lr_final: float = 1.0e-6  # learning rate at the last step (exponential decay between)
+    stats_samples: int = 100  # windows used for normalization statistics
+    seed: int = 0  # sampling, noise and initialization seed
+    log_every: int = 20  # steps between TensorBoard scalars
+    checkpoint_every: int = 200  # steps between checkpoints
+    valid_every: int = 500  # steps between validations (0: never)
+    valid_windows: int = 20  # windows in the one-step validation error
+    valid_rollout_frames: int = 40  # frames of the validation rollout
+    max_episodes: int | None = None  # cap on training episodes loaded (None: all)
+    device: str = "cpu"  # torch device; under torchrun each rank takes cuda:LOCAL_RANK when this is "cuda"

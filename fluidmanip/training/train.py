@@ -1,0 +1,190 @@
+"""The training loop: one-step acceleration loss, Adam, exponential learning-rate decay, checkpoints,
+TensorBoard, and DistributedDataParallel under ``torchrun``.
+
+Each step draws ``batch_size`` random windows (per rank), noises their input velocities, builds one
+disjoint graph and minimises the mean squared error between predicted and target normalized
+accelerations of the liquid particles.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+from fluidmanip.config import dump_yaml, to_dict
+from fluidmanip.data.statistics import fit_normalizers
+from fluidmanip.data.windows import EpisodeSet, noisy_inputs
+from fluidmanip.errors import ConfigError
+from fluidmanip.evaluation.metrics import chamfer_curve
+from fluidmanip.graph.build import batch_graphs
+from fluidmanip.models.registry import build_model, get_variant
+from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph
+from fluidmanip.training import checkpoint as C
+from fluidmanip.training.config import TrainConfig
+
+
+def learning_rate(cfg: TrainConfig, step: int) -> float:
+    """``lr_init`` decaying exponentially to ``lr_final`` at ``cfg.steps``."""
+    frac = min(step / max(cfg.steps, 1), 1.0)
+    return cfg.lr_init * (cfg.lr_final / cfg.lr_init) ** frac
+
+
+def _distributed() -> tuple[int, int]:
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() and os.environ.get("FLUIDMANIP_BACKEND") != "gloo" else "gloo"
+        dist.init_process_group(backend)
+    if dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def _device(cfg: TrainConfig) -> torch.device:
+    if cfg.device.startswith("cuda") and "LOCAL_RANK" in os.environ:
+        return torch.device(f"cuda:{int(os.environ['LOCAL_RANK'])}")
+    return torch.device(cfg.device)
+
+
+def settings_for(cfg: TrainConfig, spacing: float) -> GraphSettings:
+    graph = get_variant(cfg.model).graph
+    return GraphSettings(r_liquid=cfg.r_liquid * spacing, r_object=cfg.r_object * spacing,
+                         mesh_nodes=graph.get("mesh_nodes", True), surface_velocity=cfg.surface_velocity)
+
+
+def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple[int, int]],
+               generator: torch.Generator) -> torch.Tensor:
+    graphs, targets = [], []
+    for i, t in windows:
+        w = episodes.window(i, t)
+        x, a = noisy_inputs(w, noise_std, generator)
+        graphs.append(make_graph(settings, x, w.poses, w.meshes))
+        targets.append(a)
+    g = batch_graphs(graphs)
+    inner = model.module if hasattr(model, "module") else model
+    pred = model(g)
+    return torch.mean((pred - inner.target(torch.cat(targets))) ** 2)
+
+
+@torch.no_grad()
+def validate(model, valid: EpisodeSet, settings: GraphSettings, cfg: TrainConfig, device) -> dict:
+    rng = np.random.default_rng(12345)
+    gen = torch.Generator().manual_seed(12345)
+    model.eval()
+    one_step = float(np.mean([batch_loss(model, valid, settings, 0.0, [valid.sample(rng)], gen).item()
+                              for _ in range(cfg.valid_windows)]))
+    sim = LearnedSimulator(model, settings, device)
+    sim.meshes = valid.meshes[0]
+    from fluidmanip.rollout import rollout
+
+    frames = min(cfg.valid_rollout_frames, valid.frames(0))
+    pos = valid.positions[0][:frames].cpu().numpy()
+    pred, _ = rollout(sim, pos, valid.poses[0][:frames].cpu().numpy(), frames)
+    model.train()
+    return {"one_step_mse": one_step, "rollout_chamfer_m": float(np.mean(chamfer_curve(pred, pos)))}
+
+
+@dataclass
+class TrainResult:
+    checkpoint: Path  # the last checkpoint written
+    model: torch.nn.Module  # this rank's model (not wrapped)
+    step: int  # steps done
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> TrainResult:
+    """Run (or resume from ``OUT/checkpoint.pt``) training.
+
+    ``stop_after`` ends this run after that many total steps with a checkpoint, as a time-boxed job
+    would; a later ``resume`` continues exactly where it stopped (same weights, optimizer, sampling).
+    """
+    rank, world = _distributed()
+    device = _device(cfg)
+    out = Path(cfg.out)
+    ckpt_path = out / "checkpoint.pt"
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.yaml").write_text(dump_yaml(cfg))
+    episodes = EpisodeSet(list(cfg.train), device, cfg.max_episodes)
+    valid = EpisodeSet([cfg.valid], device, 1) if cfg.valid else None
+    settings = settings_for(cfg, episodes.spacing)
+    model_args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
+                  "ol_dim": 11 if cfg.surface_velocity else 8}
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg.model, **model_args).to(device)
+    noise_std = cfg.noise * episodes.spacing
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_init)
+    rng = np.random.default_rng([cfg.seed, rank])
+    gen = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
+    step = 0
+    if resume and ckpt_path.exists():
+        ckpt = C.load(ckpt_path)
+        if ckpt.get("config", {}).get("model") != cfg.model:
+            raise ConfigError(f"{ckpt_path} was trained as {ckpt['config'].get('model')!r}, not {cfg.model!r}")
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        step = int(ckpt["step"])
+        rng.bit_generator.state = ckpt["rng"][rank]["numpy"]
+        gen.set_state(ckpt["rng"][rank]["torch"])
+    else:
+        fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed)
+    train_model = model
+    if world > 1:
+        for buf in model.buffers():  # every rank uses rank 0's statistics
+            dist.broadcast(buf, 0)
+        train_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+    writer = None
+    if rank == 0:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tensorboard"))
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.model}", unit="step")
+
+    def save():
+        states = [None] * world
+        mine = {"numpy": rng.bit_generator.state, "torch": gen.get_state()}
+        if world > 1:
+            dist.all_gather_object(states, mine)
+        else:
+            states = [mine]
+        if rank == 0:
+            C.save(ckpt_path, model=model.state_dict(), optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
+                   variant=cfg.model, model_args=model_args, graph=asdict(settings), rng=states,
+                   spacing=episodes.spacing)
+
+    last = cfg.steps if stop_after is None else min(stop_after, cfg.steps)
+    train_model.train()
+    while step < last:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(cfg, step)
+        windows = [episodes.sample(rng) for _ in range(cfg.batch_size)]
+        loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        step += 1
+        if bar:
+            bar.update()
+            bar.set_postfix(loss=f"{loss.item():.4f}")
+        if writer and (step % cfg.log_every == 0 or step == cfg.steps):
+            writer.add_scalar("train/loss", loss.item(), step)
+            writer.add_scalar("train/lr", learning_rate(cfg, step), step)
+        if valid is not None and cfg.valid_every and step % cfg.valid_every == 0 and rank == 0:
+            scores = validate(model, valid, settings, cfg, device)
+            for k, v in scores.items():
+                writer.add_scalar(f"valid/{k}", v, step)
+        if step % cfg.checkpoint_every == 0 or step == last:
+            save()
+    if bar:
+        bar.close()
+    if writer:
+        writer.close()
+    if world > 1:
+        dist.barrier()
+    return TrainResult(ckpt_path, model, step)

@@ -1,0 +1,29 @@
+"""A tiny scene file and dataset shared by the learned-simulator tests (box container, file meshes)."""
+
+from pathlib import Path
+
+import trimesh
+import yaml
+
+
+def write_tiny_scene(d: Path, frames: int = 30, particles: int = 250) -> Path:
+    outer = trimesh.creation.box([0.1, 0.1, 0.1])
+    outer.apply_translation([0, 0, 0.05])
+    inner = trimesh.creation.box([0.092, 0.092, 0.1])
+    inner.apply_translation([0, 0, 0.054])
+    trimesh.boolean.difference([outer, inner], engine="manifold").export(d / "box.stl")
+    floor = trimesh.creation.box([0.5, 0.5, 0.02])
+    floor.apply_translation([0, 0, -0.01])
+    floor.export(d / "slab.obj")
+    cfg = {
+        "name": "tiny", "frames": frames, "settle_frames": 5,
+        "objects": [
+            {"name": "floor", "mesh": str(d / "slab.obj"), "plane": True},
+            {"name": "box", "mesh": str(d / "box.stl"), "kinematic": True, "position": [0, 0, 0.02],
+             "motion": {"type": "velocities", "linear": [[0, [0.3, 0, 0]], [15, [-0.3, 0, 0]]], "smoothing": 5}},
+        ],
+        "liquid": [{"container": "box", "particles": particles}],
+    }
+    path = d / "tiny.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path

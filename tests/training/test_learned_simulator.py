@@ -1,0 +1,157 @@
+"""The learned-simulator path: integrator, oracle rollouts, train -> checkpoint -> resume -> rollout -> evaluate, DDP."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from fluidmanip.data.episodes import EpisodeFile
+from fluidmanip.evaluation.evaluate import evaluate_file, write_report
+from fluidmanip.integrator import acceleration, next_position
+from fluidmanip.models.mlp import Normalizer
+from fluidmanip.rollout import rollout
+from fluidmanip.simulator import GraphSettings, LearnedSimulator
+from fluidmanip.training import checkpoint as C
+from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train import learning_rate, train
+
+
+def test_integrator_round_trip(rng):
+    x = rng.normal(size=(4, 50, 3))
+    a = acceleration(x[2], x[1], x[0])
+    np.testing.assert_allclose(next_position(x[1], x[0], a), x[2], atol=1e-12)
+
+
+class Oracle(torch.nn.Module):
+    """Returns the ground truth's normalized accelerations, one frame per call."""
+
+    def __init__(self, truth: np.ndarray, start: int):
+        super().__init__()
+        self.truth = torch.as_tensor(truth, dtype=torch.float64)
+        self.t = start
+        self.target = Normalizer(3)
+        self.target.set(torch.tensor([1e-5, -2e-5, 3e-5]), torch.tensor([2e-4, 3e-4, 5e-4]))
+
+    def forward(self, g):
+        a = acceleration(self.truth[self.t + 1], self.truth[self.t], self.truth[self.t - 1]).float()
+        assert g.num_liquid == a.shape[0]
+        self.t += 1
+        return self.target(a)
+
+
+def test_oracle_reproduces_ground_truth(tiny_dataset):
+    with EpisodeFile(tiny_dataset) as ef:
+        ep = ef.load(0)
+    sim = LearnedSimulator(Oracle(ep.positions, 5), GraphSettings(0.009, 0.0144))
+    sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects])
+    pred, _ = rollout(sim, ep.positions, ep.poses)
+    np.testing.assert_allclose(pred, ep.positions, atol=2e-6, rtol=0)
+    assert np.abs(ep.positions[-1] - ep.positions[5]).max() > 0.01  # the liquid did move
+
+
+def test_learning_rate_decays_from_init_to_final():
+    cfg = TrainConfig(train=("x",), steps=100)
+    assert learning_rate(cfg, 0) == pytest.approx(1e-4)
+    assert learning_rate(cfg, 100) == pytest.approx(1e-6)
+    assert learning_rate(cfg, 50) == pytest.approx(1e-5)
+
+
+def small_config(tiny_dataset, out, **kw):
+    base = dict(train=(str(tiny_dataset),), valid=str(tiny_dataset), out=str(out), latent=16, processor_steps=2,
+                steps=8, batch_size=2, stats_samples=8, checkpoint_every=4, valid_every=4, valid_windows=2,
+                valid_rollout_frames=12, log_every=2)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
+    # Bit-exact comparisons need one intra-op thread: multithreaded reductions may sum in another order.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
+    try:
+        _train_resume_rollout_evaluate(tiny_dataset, tmp_path)
+    finally:
+        monkeypatch.undo()
+        torch.set_num_threads(threads)
+
+
+def _train_resume_rollout_evaluate(tiny_dataset, tmp_path):
+    cfg_a = small_config(tiny_dataset, tmp_path / "a")
+    a = train(cfg_a, progress=False)
+    assert a.step == 8
+    # The same run stopped after 4 steps and resumed ends bit-identical to the uninterrupted one.
+    cfg_b = small_config(tiny_dataset, tmp_path / "b")
+    assert train(cfg_b, progress=False, stop_after=4).step == 4
+    assert C.load(tmp_path / "b" / "checkpoint.pt")["step"] == 4
+    b = train(cfg_b, resume=True, progress=False)
+    assert b.step == 8
+    ck_a, ck_b = C.load(a.checkpoint), C.load(b.checkpoint)
+    for k in ck_a["model"]:
+        assert torch.equal(ck_a["model"][k], ck_b["model"][k]), k
+    assert ck_a["config"]["latent"] == 16 and ck_a["graph"]["r_liquid"] == pytest.approx(0.009)
+    assert (tmp_path / "a" / "config.yaml").exists() and any((tmp_path / "a" / "tensorboard").iterdir())
+    # Rollout and evaluation from the command line.
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    roll = tmp_path / "roll.h5"
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "rollout", "--checkpoint", str(a.checkpoint), "--data",
+                        str(tiny_dataset), "--out", str(roll), "--quiet"], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "evaluate", str(roll), "--out", str(tmp_path / "report")],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    result = json.loads((tmp_path / "report" / "roll.json").read_text())
+    assert len(result["episodes"]) == 2 and np.isfinite(result["chamfer_mm_mean"])
+    assert len(result["episodes"][0]["chamfer_curve_mm"]) == 30
+    assert result["episodes"][0]["chamfer_curve_mm"][0] == 0.0
+    assert (tmp_path / "report" / "roll.png").stat().st_size > 1000
+    assert 0.0 <= result["episodes"][0]["leak_fraction_ground_truth"] <= 0.01
+
+
+def test_checkpoint_errors(tmp_path):
+    from fluidmanip.errors import DataError
+
+    with pytest.raises(DataError, match="does not exist"):
+        C.load(tmp_path / "none.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(DataError, match="not a readable"):
+        C.load(bad)
+
+
+def test_ddp_two_cpu_ranks_hold_identical_weights(tiny_dataset, tmp_path):
+    cfg = small_config(tiny_dataset, tmp_path / "ddp", steps=4, valid=None, valid_every=0)
+    path = tmp_path / "ddp.yaml"
+    from fluidmanip.config import dump_yaml
+
+    path.write_text(dump_yaml(cfg))
+    script = tmp_path / "check.py"
+    script.write_text(
+        "import sys, torch, torch.distributed as dist\n"
+        "from fluidmanip.config import load_yaml\n"
+        "from fluidmanip.training.config import TrainConfig\n"
+        "from fluidmanip.training.train import train\n"
+        "cfg = load_yaml(TrainConfig, sys.argv[1])\n"
+        "result = train(cfg, progress=False)\n"
+        "flat = torch.cat([p.detach().flatten() for p in result.model.parameters()])\n"
+        "torch.save(flat, f'{cfg.out}/rank{dist.get_rank()}.pt')\n"
+    )
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE", FLUIDMANIP_BACKEND="gloo", OMP_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node=2", "--master-port=29731",
+                        str(script), str(path)], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    a = torch.load(tmp_path / "ddp" / "rank0.pt")
+    b = torch.load(tmp_path / "ddp" / "rank1.pt")
+    assert torch.equal(a, b)
+    # The ranks trained on different windows, so the weights moved from their initial values.
+    torch.manual_seed(0)
+    from fluidmanip.models.registry import build_model
+
+    init = torch.cat([p.detach().flatten() for p in build_model("full", latent=16, steps=2).parameters()])
+    assert not torch.equal(a, init)
