@@ -113,8 +113,11 @@ def _rotation(rng, spacing, jug="vase", cup="martini", name="rotation", speed=(0
               particles=1000, frames=415, pour_share=0.5):
     jug_obj, cup_obj, d, pivot = _pour_layout(rng, jug, cup)
     pour = rng.random() < pour_share
-    toward = d if pour else unit([np.cos(a := rng.uniform(np.pi / 3, 5 * np.pi / 3)) * d[0] - np.sin(a) * d[1],
-                                   np.sin(a) * d[0] + np.cos(a) * d[1], 0.0])
+    if pour:
+        toward = d
+    else:  # any horizontal direction at least 60 degrees away from the cup
+        a = rng.uniform(np.pi / 3, 5 * np.pi / 3)
+        toward = np.array([np.cos(a) * d[0] - np.sin(a) * d[1], np.sin(a) * d[0] + np.cos(a) * d[1], 0.0])
     axis = unit(np.cross([0.0, 0.0, 1.0], toward) + [0.0, 0.0, rng.uniform(-0.3, 0.3)])
     if not pour:
         # The spout side then no longer leads; tilt about the body origin's rim ring centre instead.
@@ -248,9 +251,12 @@ def scooping(rng, spacing, frames=415):
 def two_jugs(rng, spacing, frames=415):
     jug_a, cup_obj, d, pivot = _pour_layout(rng, "vase", "martini", name="jug_a")
     jr, _, _, _ = dims("vase")
+    cr, _, _, _ = dims("martini")
+    # Both rims well apart over the bowl, so the tilting jugs do not swing into each other.
     cup_xy = np.array(cup_obj.position[:2])
-    gap = np.linalg.norm(cup_xy - np.array(jug_a.position[:2]))
-    b_xy = cup_xy + d[:2] * gap
+    a_xy = cup_xy - d[:2] * (jr + 0.6 * cr)
+    jug_a = ObjectConfig(**{**jug_a.__dict__, "position": (float(a_xy[0]), float(a_xy[1]), jug_a.position[2])})
+    b_xy = cup_xy + d[:2] * (jr + 0.6 * cr)
     phi_b = float(np.arctan2(-d[1], -d[0]))
     jug_b = ObjectConfig(name="jug_b", mesh="vase", kinematic=True, position=(float(b_xy[0]), float(b_xy[1]), jug_a.position[2] + rng.uniform(-0.02, 0.02)),
                          rotation=(0.0, 0.0, phi_b))

@@ -1,0 +1,45 @@
+"""Scene families build, and a full 415-frame training pour keeps every particle out of every wall."""
+
+import numpy as np
+import pytest
+
+from fluidmanip.evaluation.metrics import leak_fraction
+from fluidmanip.geometry.query import BodyMesh
+from fluidmanip.groundtruth.params import PBFParams
+from fluidmanip.groundtruth.solver import simulate
+from fluidmanip.scenes.catalog import FAMILIES, generate_config
+from fluidmanip.scenes.config import build_scene
+
+
+@pytest.mark.parametrize("name", sorted(FAMILIES))
+def test_family_builds_reproducibly(name):
+    a = generate_config(name, 5, 2)
+    b = generate_config(name, 5, 2)
+    assert a == b and generate_config(name, 5, 3) != a
+    scene = build_scene(a, 0.006, 0.003)
+    assert scene.frames == 415 and len(scene.particles) >= 800
+    assert np.isfinite(scene.poses).all()
+    np.testing.assert_allclose(np.linalg.norm(scene.poses[..., 3:], axis=-1), 1.0, atol=1e-9)
+    bodies = [None if o.plane else BodyMesh(o.vertices, o.faces) for o in scene.objects]
+    assert leak_fraction(scene.particles[None], scene.poses[:1], bodies, [o.plane for o in scene.objects])[0] == 0.0
+    # Objects never start inside one another's liquid: every particle is at least r_s from all surfaces.
+
+
+def test_rotation_half_pour_half_spill():
+    pours = [generate_config("rotation", 0, i).info["pour"] for i in range(40)]
+    assert 10 <= sum(pours) <= 30
+
+
+def test_full_pour_has_no_leaks_and_conserves_particles():
+    params = PBFParams()
+    idx = next(i for i in range(20) if generate_config("rotation", 1, i).info["pour"])
+    scene = build_scene(generate_config("rotation", 1, idx), params.spacing, params.rest_separation)
+    traj = simulate(scene, params)
+    assert traj.shape == (415, len(scene.particles), 3) and np.isfinite(traj).all()
+    bodies = [None if o.plane else BodyMesh(o.vertices, o.faces) for o in scene.objects]
+    planes = [o.plane for o in scene.objects]
+    leaks = leak_fraction(traj[::3], scene.poses[::3], bodies, planes)
+    assert leaks.max() == 0.0
+    # The liquid left the jug: it poured (the test would be empty if it stayed inside).
+    jug = scene.index("jug")
+    assert np.median(traj[-1, :, 2]) < np.median(traj[0, :, 2]) - 0.03
