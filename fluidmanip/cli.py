@@ -92,7 +92,7 @@ def cmd_render(args) -> int:
 def cmd_demo(args) -> int:
     from fluidmanip.demo import run_demo
 
-    run_demo(Path(args.out), frames=args.frames, seed=args.seed)
+    run_demo(Path(args.out), frames=args.frames, seed=args.seed, checkpoint=args.checkpoint, video=not args.no_video)
     return 0
 
 
@@ -206,10 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-leaks", action="store_true", help="skip the (slower) leak count")
     ev.set_defaults(func=cmd_evaluate)
 
-    d = sub.add_parser("demo", help="generate a short pour and render it to ./demo-out")
+    d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")
-    d.add_argument("--frames", type=int, default=200)
+    d.add_argument("--frames", type=int, default=240)
     d.add_argument("--seed", type=int, default=7)
+    d.add_argument("--checkpoint", type=Path, default=None, help="a model checkpoint (default: the shipped demo model)")
+    d.add_argument("--no-video", action="store_true")
     d.set_defaults(func=cmd_demo)
     return p
 

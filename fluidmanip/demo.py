@@ -1,4 +1,9 @@
-"""`fluidmanip demo`: simulate one short pour with the ground truth and render it."""
+"""`fluidmanip demo`: a held-out pour, simulated by the ground truth and by the shipped learned model.
+
+Writes to the output folder: ``pour.h5`` (ground truth), ``rollout.h5`` (both trajectories),
+``demo.mp4`` (ground truth | learned, side by side), ``demo.png`` (snapshots), and the evaluation
+report ``demo.json`` / ``demo.md`` / ``demo.png``-style curve ``demo-chamfer.png``.
+"""
 
 from __future__ import annotations
 
@@ -6,25 +11,74 @@ import json
 import time
 from pathlib import Path
 
-from fluidmanip.data.generate import generate
-from fluidmanip.viz.episode import render_episode_file
+import yaml
+
+from fluidmanip.config import to_dict
+
+ASSETS = Path(__file__).parent / "assets"
+DEMO_CHECKPOINT = ASSETS / "demo_model.pt"
+DEMO_SEED = 7  # training data uses seeds 1 (train) and 2 (test): this episode is held out
 
 
-def run_demo(out: Path, frames: int = 200, seed: int = 7) -> dict:
-    """Writes ``out/pour.h5``, ``out/pour-00000.png`` and ``out/pour-00000.mp4``; returns timings."""
+def held_out_pour(seed: int, frames: int):
+    """The first episode of the rotation family under ``seed`` that pours into the cup."""
+    from dataclasses import replace
+
+    from fluidmanip.scenes.catalog import generate_config
+
+    for i in range(100):
+        cfg = generate_config("rotation", seed, i)
+        if cfg.info["pour"]:
+            return replace(cfg, frames=frames)
+    raise RuntimeError("no pouring episode found")
+
+
+def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Path | None = None, video: bool = True) -> dict:
+    from fluidmanip.data.episodes import EpisodeFile
+    from fluidmanip.data.generate import generate
+    from fluidmanip.errors import DataError
+    from fluidmanip.evaluation.evaluate import evaluate_file, write_report
+    from fluidmanip.rollout import rollout_file
+    from fluidmanip.training.checkpoint import simulator_from_checkpoint
+    from fluidmanip.viz.episode import episode_objects, snapshot_frames
+    from fluidmanip.viz.render import render_snapshots, render_video
+
+    checkpoint = Path(checkpoint or DEMO_CHECKPOINT)
+    if not checkpoint.is_file():
+        raise DataError(f"the demo model {checkpoint} is missing; reinstall fluidmanip or pass --checkpoint")
     out.mkdir(parents=True, exist_ok=True)
+    scene_file = out / "pour.yaml"
+    scene_file.write_text(yaml.safe_dump(to_dict(held_out_pour(seed, frames)), sort_keys=False))
     t0 = time.perf_counter()
-    summary = generate("rotation", 1, seed, out / "pour.h5", frames=frames, progress=True)
+    gt = generate(str(scene_file), 1, seed, out / "pour.h5", progress=True)
     t1 = time.perf_counter()
-    written = render_episode_file(out / "pour.h5", out, episode=0, video=True)
+    sim, ckpt = simulator_from_checkpoint(checkpoint)
+    rollout_file(sim, out / "pour.h5", out / "rollout.h5", checkpoint=str(checkpoint), model_name=ckpt["variant"])
     t2 = time.perf_counter()
+    result = evaluate_file(out / "rollout.h5")
+    write_report(result, out, "demo")
+    (out / "demo.png").rename(out / "demo-chamfer.png")
+    with EpisodeFile(out / "pour.h5") as ef:
+        ep = ef.load(0)
+    import h5py
+
+    with h5py.File(out / "rollout.h5", "r") as f:
+        pred = f["episodes"][ep.name]["predicted"][()]
+    panels = [("ground truth (PBF)", ep.positions), (f"learned ({ckpt['variant']})", pred)]
+    objects = episode_objects(ep)
+    render_snapshots(out / "demo.png", panels, objects, snapshot_frames(len(pred)))
+    if video:
+        render_video(out / "demo.mp4", panels, objects, stride=2, fps=30)
+    t3 = time.perf_counter()
+    row = result["episodes"][0]
     report = {
-        "particles": summary["particles"],
-        "frames": frames,
-        "ground_truth_ms_per_frame": summary["ms_per_frame"],
-        "simulate_s": round(t1 - t0, 1),
-        "render_s": round(t2 - t1, 1),
-        "files": [str(w) for w in written],
+        "particles": row["particles"],
+        "frames": row["frames"],
+        "chamfer_mm": round(row["chamfer_mm"], 3),
+        "learned_ms_per_step": round(row["ms_per_step"], 1),
+        "ground_truth_ms_per_frame": round(gt["ms_per_frame"], 1),
+        "seconds": {"ground_truth": round(t1 - t0, 1), "rollout": round(t2 - t1, 1), "render": round(t3 - t2, 1)},
+        "out": str(out),
     }
     print(json.dumps(report, indent=2))
     return report

@@ -37,8 +37,9 @@ def _warp():
         return _wp, _kernels
     import warp as wp
 
-    wp.config.quiet = True  # as fluidmanip.geometry.query does: no start-up banner in CLI output
-    wp.init()
+    from fluidmanip.warp_init import init
+
+    init()
 
     @wp.kernel
     def udf_kernel(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):

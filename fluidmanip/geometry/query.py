@@ -17,7 +17,9 @@ import warp as wp
 
 from fluidmanip.geometry import pose as P
 
-wp.config.quiet = True
+from fluidmanip.warp_init import init as _init_warp
+
+_init_warp()
 
 
 def pose_to_transform(pose: np.ndarray) -> wp.transform:

@@ -10,8 +10,9 @@ from __future__ import annotations
 import torch
 import warp as wp
 
-wp.config.quiet = True
-wp.init()
+from fluidmanip.warp_init import init as _init_warp
+
+_init_warp()
 
 _GRID_DIM = 128
 

@@ -1,0 +1,74 @@
+"""Every documented command, run as a user would, at reduced sizes."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fluidmanip.demo import DEMO_CHECKPOINT
+
+ENV = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+
+
+def cli(*args, check=True):
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", *map(str, args)], capture_output=True, text=True, env=ENV)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def test_generate_inspect_render(tmp_path):
+    out = tmp_path / "rotation-test.h5"
+    r = cli("generate", "--scene", "rotation", "--episodes", "2", "--seed", "1", "--out", out, "--frames", "12", "--workers", "2", "--quiet")
+    assert json.loads(r.stdout.strip().splitlines()[-1])["complete"]
+    r = cli("inspect", out)
+    assert "valid            yes" in r.stdout and "episodes         2" in r.stdout
+    r = cli("render", out, "--episode", "1", "--video", "--out", tmp_path / "render-out", "--stride", "3")
+    pngs, mp4s = list((tmp_path / "render-out").glob("*.png")), list((tmp_path / "render-out").glob("*.mp4"))
+    assert len(pngs) == 1 and len(mp4s) == 1 and mp4s[0].stat().st_size > 1000
+
+
+def test_listings():
+    assert "teapot" in cli("meshes").stdout
+    scenes = cli("scenes").stdout
+    for name in ("translation", "rotation", "fullbody", "stirring", "cement_mixer"):
+        assert name in scenes
+
+
+@pytest.mark.parametrize("args, message", [
+    (["generate", "--scene", "nonsense", "--out", "x.h5"], "unknown scene 'nonsense'"),
+    (["generate", "--scene", "missing.yaml", "--out", "x.h5"], "does not exist"),
+    (["inspect", "missing.h5"], "does not exist"),
+    (["rollout", "--checkpoint", "none.pt", "--data", "x.h5", "--out", "y.h5"], "does not exist"),
+    (["train", "--config", "none.yaml"], "does not exist"),
+])
+def test_bad_input_gives_one_clear_line(tmp_path, args, message):
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", *args], capture_output=True, text=True, env=ENV, cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stderr.startswith("error: ") and message in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_unknown_config_key_is_reported(tmp_path):
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text("train: [a.h5]\nlatnet: 3\n")
+    r = cli("train", "--config", cfg, check=False)
+    assert r.returncode == 2 and "unknown key(s) latnet" in r.stderr
+
+
+def test_train_command(tiny_dataset, tmp_path):
+    cfg = tmp_path / "train.yaml"
+    cfg.write_text(f"train: [{tiny_dataset}]\nout: {tmp_path / 'run'}\nlatent: 16\nprocessor_steps: 2\nsteps: 3\n"
+                   "stats_samples: 4\nvalid_every: 0\n")
+    r = cli("train", "--config", cfg, "--quiet")
+    assert Path(r.stdout.strip().splitlines()[-1]).is_file()
+
+
+@pytest.mark.skipif(not DEMO_CHECKPOINT.is_file(), reason="the shipped demo model is not built yet")
+def test_demo_with_the_shipped_model(tmp_path):
+    r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "16", "--no-video")
+    report = json.loads(r.stdout[r.stdout.index("{"):])
+    assert report["particles"] > 500 and report["chamfer_mm"] >= 0
+    assert (tmp_path / "demo-out" / "demo.png").exists() and (tmp_path / "demo-out" / "demo-chamfer.png").exists()
