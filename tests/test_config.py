@@ -27,3 +27,14 @@ def test_nested_scene_config_and_missing_keys():
         from_dict(SceneConfig, {"name": "s", "objects": [{"name": "a"}], "liquid": []})
     with pytest.raises(ConfigError, match="does not exist"):
         load_yaml(SceneConfig, "/nonexistent.yaml")
+
+
+def test_shipped_training_configs_parse():
+    from pathlib import Path
+
+    from fluidmanip.training.config import TrainConfig
+
+    root = Path(__file__).resolve().parents[1] / "configs"
+    for path in sorted(root.glob("*.yaml")):
+        cfg = load_yaml(TrainConfig, path)
+        assert cfg.train and cfg.steps > 0, path
