@@ -72,7 +72,8 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
                 bar = tqdm(names, desc=f"rollout {Path(data).name}", unit="episode")
             for name in bar or names:
                 ep = ef.load(name)
-                sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects])
+                sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
+                               [o.plane for o in ep.objects])
                 pred, ms = rollout(sim, ep.positions, ep.poses, frames)
                 n = len(pred)
                 E.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,

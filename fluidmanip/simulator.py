@@ -27,11 +27,27 @@ class GraphSettings:
     r_object: float  # liquid-object radius (m)
     mesh_nodes: bool = True  # mesh nodes and object-mesh edges (Full) or not (Ablated)
     surface_velocity: bool = False  # surface-point velocity in liquid-object edges
+    kind: str = "ours"  # "ours" (fluidmanip.graph.build) or "baseline" (fluidmanip.graph.baseline)
+    mesh_edges: bool = False  # baselines: mesh-connectivity edges (MGN*)
+    oversample: float = 1.0  # baselines: vertex-count factor of the oversampled object meshes
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
+    if settings.kind == "baseline":
+        from fluidmanip.graph.baseline import build_baseline_graph
+
+        return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity)
+
+
+def prepare_meshes(settings: GraphSettings, meshes: SceneMeshes) -> SceneMeshes:
+    """The scene's objects as the model sees them (oversampled for the baselines)."""
+    if settings.oversample > 1.0:
+        from fluidmanip.graph.baseline import oversampled_meshes
+
+        return oversampled_meshes(meshes, settings.oversample)
+    return meshes
 
 
 class LearnedSimulator:
@@ -49,12 +65,14 @@ class LearnedSimulator:
         self.device = torch.device(device)
         self.meshes: SceneMeshes | None = None
 
-    def set_meshes(self, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic) -> None:
-        self.meshes = SceneMeshes.from_arrays(meshes, kinematic, device=self.device)
+    def set_meshes(self, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, planes=None) -> None:
+        """Use these objects (``(vertices, faces)`` per object, body frame) from now on."""
+        self.meshes = prepare_meshes(self.settings, SceneMeshes.from_arrays(meshes, kinematic, device=self.device, planes=planes))
 
     def init(self, scene: Scene) -> State:
         """Frame 0 from the scene's initial particles, at rest (a zero-velocity history)."""
-        self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects])
+        self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects],
+                        [o.plane for o in scene.objects])
         x = torch.as_tensor(np.asarray(scene.particles), dtype=torch.float32, device=self.device)
         u = torch.as_tensor(np.asarray(scene.poses[0]), dtype=torch.float32, device=self.device)
         return self.init_from(x.expand(HISTORY + 1, *x.shape), u.expand(HISTORY, *u.shape))

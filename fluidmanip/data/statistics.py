@@ -45,8 +45,8 @@ def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, s
         w = episodes.window(*episodes.sample(rng))
         x, a = noisy_inputs(w, noise_std, gen)
         g = make_graph(x, w.poses, w.meshes)
-        for k in keys:
-            moments[k].add(g.nodes[k] if k in g.nodes else g.edges[k][2])
+        for k, feats in model.normalizer_inputs(g).items():
+            moments[k].add(feats)
         target.add(a)
     out = {}
     for k in keys:

@@ -50,7 +50,8 @@ class EpisodeSet:
                     key = (str(path),) + tuple((o.mesh, o.kinematic) for o in ep.objects)
                     if key not in cache:
                         cache[key] = SceneMeshes.from_arrays([ep.mesh_of(k) for k in range(len(ep.objects))],
-                                                             [o.kinematic for o in ep.objects], device=self.device)
+                                                             [o.kinematic for o in ep.objects], device=self.device,
+                                                             planes=[o.plane for o in ep.objects])
                     self.positions.append(torch.as_tensor(ep.positions, device=self.device))
                     self.poses.append(torch.as_tensor(ep.poses, dtype=torch.float32, device=self.device))
                     self.meshes.append(cache[key])

@@ -38,6 +38,8 @@ from fluidmanip.graph.neighbors import radius_pairs, warp_device
 HISTORY = 5
 
 EDGE_TYPES = ("ll", "ol", "om", "mo")
+EDGE_NODES = {"ll": ("liquid", "liquid"), "ol": ("liquid", "object"), "om": ("mesh", "object"), "mo": ("object", "mesh")}
+"""Edge type -> (receiver node set, sender node set) of our graphs."""
 
 
 @dataclass(eq=False)
@@ -57,9 +59,11 @@ class SceneMeshes:
     kinematic: torch.Tensor
     com: torch.Tensor
     bodies: list[BodyMesh] = field(repr=False)
+    planes: torch.Tensor | None = None  # [Q] bool: floors (the baselines use a floor-distance feature instead)
 
     @classmethod
-    def from_arrays(cls, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, device="cpu", dtype=torch.float32):
+    def from_arrays(cls, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, device="cpu", dtype=torch.float32,
+                    planes=None):
         import trimesh
 
         device = torch.device(device)
@@ -72,7 +76,9 @@ class SceneMeshes:
             coms.append(torch.as_tensor(com, dtype=dtype, device=device))
             bodies.append(BodyMesh(v, f, device=warp_device(device)))
         com = torch.stack(coms) if coms else torch.zeros((0, 3), dtype=dtype, device=device)
-        return cls(verts, faces, torch.as_tensor(np.asarray(kinematic, bool), device=device), com, bodies)
+        planes = torch.zeros(len(verts), dtype=torch.bool, device=device) if planes is None else \
+            torch.as_tensor(np.asarray(planes, bool), device=device)
+        return cls(verts, faces, torch.as_tensor(np.asarray(kinematic, bool), device=device), com, bodies, planes)
 
     @property
     def num_objects(self) -> int:
@@ -96,14 +102,11 @@ class Graph:
     nodes: dict[str, torch.Tensor]
     edges: dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
     sizes: dict[str, list[int]]
+    ends: dict[str, tuple[str, str]] = field(default_factory=lambda: dict(EDGE_NODES))  # edge type -> (receiver set, sender set)
 
     @property
     def num_liquid(self) -> int:
         return self.nodes["liquid"].shape[0]
-
-
-EDGE_NODES = {"ll": ("liquid", "liquid"), "ol": ("liquid", "object"), "om": ("mesh", "object"), "mo": ("object", "mesh")}
-"""Edge type -> (receiver node set, sender node set)."""
 
 
 def _one_hot(kinematic: torch.Tensor, dtype) -> torch.Tensor:
@@ -229,7 +232,8 @@ def batch_graphs(graphs: list[Graph]) -> Graph:
     nodes = {k: torch.cat([g.nodes[k] for g in graphs]) for k in graphs[0].nodes}
     offsets = {k: np.cumsum([0] + [g.nodes[k].shape[0] for g in graphs[:-1]]).tolist() for k in nodes}
     edges = {}
-    for et, (rset, sset) in EDGE_NODES.items():
+    ends = graphs[0].ends
+    for et, (rset, sset) in ends.items():
         rs, ss, fs = [], [], []
         for i, g in enumerate(graphs):
             r, s, f = g.edges[et]
@@ -238,4 +242,4 @@ def batch_graphs(graphs: list[Graph]) -> Graph:
             fs.append(f)
         edges[et] = (torch.cat(rs), torch.cat(ss), torch.cat(fs))
     sizes = {k: [n for g in graphs for n in g.sizes[k]] for k in nodes}
-    return Graph(nodes, edges, sizes)
+    return Graph(nodes, edges, sizes, dict(ends))

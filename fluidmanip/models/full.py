@@ -72,7 +72,9 @@ class FullModel(nn.Module):
                 del self.edge_enc[k], self.in_norm[k]
         self.decoder = MLP(latent, 3, latent, layers, norm=False)
 
-    EDGE_ENDS = {"ll": ("liquid", "liquid"), "ol": ("liquid", "object"), "om": ("mesh", "object"), "mo": ("object", "mesh")}
+    def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
+        """The raw feature matrix behind each input normalizer."""
+        return {k: (g.nodes[k] if k in g.nodes else g.edges[k][2]) for k in self.in_norm}
 
     def forward(self, g: Graph) -> torch.Tensor:
         """Normalized accelerations ``[N, 3]`` of the liquid nodes of ``g``."""
@@ -83,7 +85,7 @@ class FullModel(nn.Module):
             new_e = {}
             for k in self.edge_sets:
                 if k in blk:
-                    rset, sset = self.EDGE_ENDS[k]
+                    rset, sset = g.ends[k]
                     recv, send = idx[k]
                     new_e[k] = blk[k](e[k], v[rset], v[sset], recv, send)
             n_l = v["liquid"].shape[0]

@@ -9,6 +9,7 @@ from torch import nn
 
 from fluidmanip.errors import ConfigError
 from fluidmanip.models.full import FullModel
+from fluidmanip.models.gns import GROUPS, NodeBasedModel
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,14 @@ register(Variant("full", "the paper's Full model (liquid, object and mesh nodes)
                  lambda **kw: FullModel(mesh_nodes=True, update_objects=True, **kw), {"mesh_nodes": True}))
 register(Variant("ablated", "the paper's Ablated model (no mesh nodes; object latents fixed)",
                  lambda **kw: FullModel(mesh_nodes=False, update_objects=False, **kw), {"mesh_nodes": False}))
+
+_BASELINE_GRAPH = {"kind": "baseline", "oversample": 3.0}
+register(Variant("gns", "GNS baseline: one node set (particles + oversampled vertices), one edge set",
+                 lambda **kw: NodeBasedModel(GROUPS["gns"], **kw), {**_BASELINE_GRAPH, "mesh_edges": False}))
+register(Variant("mgn", "MeshGraphNet baseline: liquid-liquid and liquid-vertex edge sets",
+                 lambda **kw: NodeBasedModel(GROUPS["mgn"], **kw), {**_BASELINE_GRAPH, "mesh_edges": False}))
+register(Variant("mgn_star", "MGN* baseline: MGN plus mesh-connectivity edges in the object edge set",
+                 lambda **kw: NodeBasedModel(GROUPS["mgn_star"], **kw), {**_BASELINE_GRAPH, "mesh_edges": True}))
 
 
 def get_variant(name: str) -> Variant:

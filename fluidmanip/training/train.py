@@ -23,7 +23,7 @@ from fluidmanip.errors import ConfigError
 from fluidmanip.evaluation.metrics import chamfer_curve
 from fluidmanip.graph.build import batch_graphs
 from fluidmanip.models.registry import build_model, get_variant
-from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph
+from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph, prepare_meshes
 from fluidmanip.training import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 
@@ -50,9 +50,9 @@ def _device(cfg: TrainConfig) -> torch.device:
 
 
 def settings_for(cfg: TrainConfig, spacing: float) -> GraphSettings:
-    graph = get_variant(cfg.model).graph
+    graph = dict(get_variant(cfg.model).graph)
     return GraphSettings(r_liquid=cfg.r_liquid * spacing, r_object=cfg.r_object * spacing,
-                         mesh_nodes=graph.get("mesh_nodes", True), surface_velocity=cfg.surface_velocity)
+                         surface_velocity=cfg.surface_velocity, **graph)
 
 
 def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple[int, int]],
@@ -110,6 +110,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     episodes = EpisodeSet(list(cfg.train), device, cfg.max_episodes)
     valid = EpisodeSet([cfg.valid], device, 1) if cfg.valid else None
     settings = settings_for(cfg, episodes.spacing)
+    for eps in [e for e in (episodes, valid) if e is not None]:
+        prepared: dict[int, object] = {}  # episodes of one scene layout share their meshes
+        for m in eps.meshes:
+            if id(m) not in prepared:
+                prepared[id(m)] = prepare_meshes(settings, m)
+        eps.meshes = [prepared[id(m)] for m in eps.meshes]
     model_args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
                   "ol_dim": 11 if cfg.surface_velocity else 8}
     torch.manual_seed(cfg.seed)
