@@ -204,3 +204,102 @@ def closest_faces(body: BodyMesh, pose, points, max_dist: float):
             device=body.device,
         )
     return out_f.long(), out_uv, out_d
+
+
+# ---------------------------------------------------------------------------------------------
+# distance and ray queries over arrays of body-frame points (no pose, no gradients)
+
+
+@wp.kernel
+def _unsigned_distance_kernel(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
+    tid = wp.tid()
+    p = pts[tid]
+    q = wp.mesh_query_point_no_sign(mesh, p, max_dist)
+    d = max_dist
+    if q.result:
+        d = wp.length(p - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+    out[tid] = d
+
+
+@wp.kernel
+def _signed_distance_kernel(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
+    tid = wp.tid()
+    p = pts[tid]
+    q = wp.mesh_query_point_sign_parity(mesh, p, max_dist, 3, 0.1)
+    d = max_dist
+    s = 1.0
+    if q.result:
+        d = wp.length(p - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+        s = q.sign
+    else:
+        # beyond max_dist: still classify inside/outside by ray parity
+        cnt = wp.mesh_query_ray_count_intersections(mesh, p, wp.normalize(wp.vec3(1.0, 0.93, 1.07)), -1)
+        if cnt % 2 == 1:
+            s = -1.0
+    out[tid] = wp.where(s < 0.0, -d, d)
+
+
+@wp.kernel
+def _ray_distance_kernel(
+    mesh: wp.uint64,
+    starts: wp.array(dtype=wp.vec3),
+    dirs: wp.array(dtype=wp.vec3),
+    max_t: float,
+    out: wp.array(dtype=float),
+):
+    tid = wp.tid()
+    d = wp.normalize(dirs[tid])
+    q = wp.mesh_query_ray(mesh, starts[tid], d, max_t, -1)
+    t = -1.0
+    if q.result:
+        t = q.t
+    out[tid] = t
+
+
+_POINT_CHUNK = 4_000_000  # points per launch
+
+
+def _point_query(kernel, body: BodyMesh, points: np.ndarray, max_dist: float) -> np.ndarray:
+    points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    out = np.empty(len(points), dtype=np.float32)
+    if len(points) == 0 or len(body.faces) == 0:
+        out[:] = max_dist
+        return out.astype(np.float64)
+    dev = body.device
+    for s in range(0, len(points), _POINT_CHUNK):
+        p = wp.array(points[s : s + _POINT_CHUNK], dtype=wp.vec3, device=dev)
+        o = wp.empty(len(p), dtype=float, device=dev)
+        wp.launch(kernel, dim=len(p), inputs=[body.id, p, float(max_dist), o], device=dev)
+        out[s : s + _POINT_CHUNK] = o.numpy()
+    return out.astype(np.float64)
+
+
+def unsigned_distances(body: BodyMesh, points: np.ndarray, max_dist: float = 1.0) -> np.ndarray:
+    """Distance (m) from each body-frame point ``[N, 3]`` to the nearest triangle of ``body``,
+    clamped at ``max_dist``; ``[N]`` float64."""
+    return _point_query(_unsigned_distance_kernel, body, points, max_dist)
+
+
+def signed_distances(body: BodyMesh, points: np.ndarray, max_dist: float = 1.0) -> np.ndarray:
+    """Signed distance (m) of each body-frame point ``[N, 3]``, negative inside the closed ``body``;
+    magnitude clamped at ``max_dist``; ``[N]`` float64.
+
+    Inside/outside is decided by ray-crossing parity, so it does not depend on the winding, but
+    the mesh must be closed.
+    """
+    return _point_query(_signed_distance_kernel, body, points, max_dist)
+
+
+def ray_distances(body: BodyMesh, starts: np.ndarray, dirs: np.ndarray, max_t: float = 10.0) -> np.ndarray:
+    """Distance (m) along each body-frame ray (``starts``, ``dirs`` ``[N, 3]``, any length, ``dirs``
+    broadcast to ``starts``) to its first hit on ``body``; ``inf`` on a miss or beyond ``max_t``."""
+    starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float32).reshape(-1, 3))
+    dirs = np.ascontiguousarray(np.broadcast_to(np.asarray(dirs, dtype=np.float32), starts.shape))
+    dev = body.device
+    s = wp.array(starts, dtype=wp.vec3, device=dev)
+    d = wp.array(dirs, dtype=wp.vec3, device=dev)
+    o = wp.empty(len(starts), dtype=float, device=dev)
+    wp.launch(_ray_distance_kernel, dim=len(starts), inputs=[body.id, s, d, float(max_t), o], device=dev)
+    t = o.numpy().astype(np.float64)
+    t[t < 0.0] = np.inf
+    return t

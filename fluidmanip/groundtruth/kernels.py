@@ -256,10 +256,11 @@ def collide_mesh(
     # A few passes settle particles in concave corners, where leaving one face can enter the other's margin.
     for _ in range(3):
         found, c, nn, d, face, u, v = closest_signed(mesh, p1, max_dist)
-        if found and d < rs * 0.999:
-            p1 = c + nn * rs
-            n = nn
-            hit = True
+        if not found or d >= rs * 0.999:
+            break
+        p1 = c + nn * rs
+        n = nn
+        hit = True
     if hit:
         p1 = friction_project(p0, p1, n, friction)
         xp[i] = wp.transform_point(xf_cur, p1)

@@ -122,7 +122,10 @@ class PBFSolver:
         nq = max(q, 1) * n
         self.wall_n = wp.zeros(nq, dtype=wp.vec3, device=dev)
         self.wall_off = wp.full(nq, 1.0e6, dtype=float, device=dev)
-        self.grid = wp.HashGrid(128, 128, 128, device=dev)
+        # Cells hash into dim^3 buckets; a few buckets per particle suffice, and clearing the table on
+        # every rebuild costs in proportion to its size, so the table grows with the liquid.
+        dim = int(np.clip(2 * np.ceil(np.cbrt(max(n, 1))), 16, 128))
+        self.grid = wp.HashGrid(dim, dim, dim, device=dev)
 
     def init(self, scene: Scene) -> State:
         """Upload the scene's bodies and liquid, settle ``scene.settle_frames`` frames, return frame 0."""
@@ -178,7 +181,7 @@ class PBFSolver:
                     else:
                         wp.launch(
                             K.wall_planes_mesh, n,
-                            inputs=[self.bodies[b].id, xfs[s + 1][b], self.xp, p.h + rs, b, n, self.wall_n, self.wall_off],
+                            inputs=[self.bodies[b].id, xfs[s + 1][b], self.xp, k.wall_dmax, b, n, self.wall_n, self.wall_off],
                             device=dev,
                         )
             for _ in range(p.iterations):
@@ -202,7 +205,7 @@ class PBFSolver:
                 if not self.plane[b]:
                     wp.launch(
                         K.collide_mesh, n,
-                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, 2.0 * p.h, p.friction, int(p.ccd)],
+                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, p.friction, int(p.ccd)],
                         device=dev,
                     )
             for b in planes:

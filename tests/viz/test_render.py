@@ -10,7 +10,10 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+import fluidmanip.viz.camera as viz_camera
+import fluidmanip.viz.meshprep as meshprep
 import fluidmanip.viz.render as render
+import fluidmanip.viz.writers as writers
 from fluidmanip.errors import ConfigError, DataError, MeshError
 from fluidmanip.geometry.pose import quat_from_axis_angle
 from fluidmanip.viz import Camera, RenderObject, fit_camera, plot_curves, render_frame, render_snapshots, render_video
@@ -87,7 +90,7 @@ def test_render_video_frame_count_and_size(tmp_path, scene):
 
 def test_failed_video_leaves_no_file(tmp_path, scene, monkeypatch):
     traj, objects = scene
-    real = render.render_frame
+    real = writers.render_frame
     calls = []
 
     def flaky(*args, **kwargs):
@@ -96,7 +99,7 @@ def test_failed_video_leaves_no_file(tmp_path, scene, monkeypatch):
             raise RuntimeError("boom")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(render, "render_frame", flaky)
+    monkeypatch.setattr(writers, "render_frame", flaky)
     path = tmp_path / "video.mp4"
     with pytest.raises(RuntimeError, match="boom"):
         render_video(path, [("gt", traj)], objects, panel_size=(64, 48), progress=False)
@@ -116,7 +119,7 @@ def test_fit_camera_ignores_floor_and_frames_everything(scene):
     assert cam.is_fitted
     assert cam.extent < 0.5  # the 1.5 m floor does not dominate
     assert abs(fit_camera(traj, objects[1:], aspect=4 / 3).extent - cam.extent) < 1e-12
-    half_w, half_h = render._visible_half_sizes(cam.extent, 4 / 3)
+    half_w, half_h = viz_camera._visible_half_sizes(cam.extent, 4 / 3)
     box = objects[1]
     pts = np.concatenate([traj.reshape(-1, 3)] + [box.world_vertices(i) for i in range(len(traj))])
     scr = cam.project(pts)
@@ -194,13 +197,13 @@ def test_many_particles(tmp_path):
 
 def test_refinement_splits_long_edges_conformingly():
     v, f = box_mesh([1.0, 0.02, 0.02])  # a stick: long thin faces
-    rv, rf = render._refine_mesh(v, f, 0.2, 10_000)
+    rv, rf = meshprep._refine_mesh(v, f, 0.2, 10_000)
     edges = np.sort(np.concatenate([rf[:, [0, 1]], rf[:, [1, 2]], rf[:, [2, 0]]]), axis=1)
     assert np.linalg.norm(rv[edges[:, 0]] - rv[edges[:, 1]], axis=1).max() <= 0.2 + 1e-12
     _, counts = np.unique(edges, axis=0, return_counts=True)
     assert np.all(counts == 2)  # still closed and conforming (no T-junctions)
-    n0, a0 = render._face_normals(v, f)
-    n1, a1 = render._face_normals(rv, rf)
+    n0, a0 = meshprep._face_normals(v, f)
+    n1, a1 = meshprep._face_normals(rv, rf)
     assert np.isclose(a0.sum(), a1.sum())  # same area, same orientation (outward normals)
     centroid = rv[rf].mean(1)
     assert np.all(np.sum(n1 * centroid, axis=1) > 0)
