@@ -10,6 +10,7 @@ Schema (``format = "fluidmanip.episodes"``, ``format_version = 1``)::
     /episodes/<00000>/positions  [T, N, 3] float32, world frame, metres (frame 0 = first recorded state)
     /episodes/<00000>/poses      [T, Q, 7] float64 object poses [px, py, pz, qx, qy, qz, qw]
     /episodes/<00000>          attrs: episode, seed, frames, particles, config (YAML of its SceneConfig),
+                                      viscosity (the XSPH c used), substeps,
                                       object_names [Q], object_meshes [Q] (keys into /meshes),
                                       object_kinematic [Q] bool, object_plane [Q] bool, complete = True
 

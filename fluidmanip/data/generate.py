@@ -84,7 +84,10 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
     params = from_dict(PBFParams, params_dict)
     cfg = episode_config(source, seed, index, params.spacing, frames)
     scene = build_scene(cfg, params.spacing, params.rest_separation)
-    solver = PBFSolver(params.for_particle_count(len(scene.particles)), device)
+    run_params = params.for_particle_count(len(scene.particles))
+    if cfg.viscosity is not None:
+        run_params = dataclasses.replace(run_params, xsph=cfg.viscosity)
+    solver = PBFSolver(run_params, device)
     t0 = time.perf_counter()
     state = solver.init(scene)
     positions = np.empty((scene.frames, len(scene.particles), 3), dtype=np.float32)
@@ -102,7 +105,8 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
     with h5py.File(tmp, "w") as f:
         E.write_root(f, meta)
         E.write_episode(f, index, positions, scene.poses, objects, meshes,
-                        {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name})
+                        {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name, "viscosity": run_params.xsph,
+                         "substeps": run_params.substeps})
     os.replace(tmp, part_path)
     return {"index": index, "particles": len(scene.particles), "settle_s": t1 - t0,
             "ms_per_frame": 1000.0 * (t2 - t1) / max(scene.frames - 1, 1)}

@@ -59,6 +59,20 @@ def test_round_trip_matches_direct_simulation(tmp_path, scene_file):
     v, f = ep.mesh_of(1)
     assert v.shape[1] == 3 and f.shape[1] == 3 and v.dtype == np.float32
     assert yaml.safe_load(ep.attrs["config"])["name"] == "tiny_slosh"
+    assert ep.attrs["viscosity"] == pytest.approx(0.01)
+
+
+def test_scene_viscosity_reaches_the_solver(tmp_path, scene_file):
+    cfg = yaml.safe_load(scene_file.read_text())
+    cfg["viscosity"] = 0.2
+    thick = tmp_path / "thick.yaml"
+    thick.write_text(yaml.safe_dump(cfg))
+    G.generate(str(thick), 1, 3, tmp_path / "thick.h5", progress=False)
+    G.generate(str(scene_file), 1, 3, tmp_path / "thin.h5", progress=False)
+    with E.EpisodeFile(tmp_path / "thick.h5") as a, E.EpisodeFile(tmp_path / "thin.h5") as b:
+        ea, eb = a.load(0), b.load(0)
+    assert ea.attrs["viscosity"] == pytest.approx(0.2) and eb.attrs["viscosity"] == pytest.approx(0.01)
+    assert not np.array_equal(ea.positions, eb.positions)
 
 
 def test_interrupted_run_resumes(tmp_path, scene_file, monkeypatch):

@@ -148,3 +148,22 @@ def test_controls_shape_is_checked(settled_box):
     solver, state, _ = settled_box
     with pytest.raises(ValueError):
         solver.step(state, np.zeros((3, 7)))
+
+
+def test_viscosity_damps_shear():
+    """A block with random particle velocities in zero gravity: higher XSPH viscosity removes relative motion faster."""
+    s = 0.006
+    pts = lattice([0, 0, 0], [8 * s, 8 * s, 8 * s], s).astype(np.float32)
+    v0 = np.random.default_rng(0).normal(scale=0.05, size=pts.shape).astype(np.float32)
+    scene = Scene("shear", (), np.zeros((2, 0, 7)), pts, settle_frames=0)
+    spread = {}
+    for c in (0.0, 0.1):
+        solver = PBFSolver(replace(PBFParams(), xsph=c, gravity=(0.0, 0.0, 0.0)))
+        state = solver.init(scene)
+        from fluidmanip.state import State
+
+        state = State(state.positions, v0, state.poses, 0)
+        for _ in range(10):
+            state = solver.step(state, np.zeros((0, 7)))
+        spread[c] = float(np.std(state.velocities[:, 0]))
+    assert spread[0.1] < 0.5 * spread[0.0]
