@@ -25,6 +25,19 @@ from fluidmanip.simulator import LearnedSimulator
 ROLLOUT_FORMAT = "fluidmanip.rollouts"
 
 
+def simulate_scene(sim, scene, frames: int | None = None) -> np.ndarray:
+    """Positions ``[T, N, 3]`` of ``scene`` under any simulator of the contract (ground truth or learned):
+    ``init(scene)``, then ``step`` with each next frame's poses as controls."""
+    frames = min(frames or scene.frames, scene.frames)
+    state = sim.init(scene)
+    out = np.empty((frames, len(scene.particles), 3), dtype=np.float32)
+    out[0] = np.asarray(torch.as_tensor(state.positions).detach().cpu())
+    for t in range(1, frames):
+        state = sim.step(state, scene.poses[t])
+        out[t] = np.asarray(torch.as_tensor(state.positions).detach().cpu())
+    return out
+
+
 @torch.no_grad()
 def rollout(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
             progress: bool = False) -> tuple[np.ndarray, float]:

@@ -7,7 +7,7 @@ Edge sets, each ``(receivers, senders, features)``; a message flows from sender 
 * ``ll``  liquid -> liquid, particles closer than ``r_liquid``: ``[x_s - x_r, |x_s - x_r|]``;
 * ``ol``  object -> liquid, at most one per particle and object, when the closest surface point
   ``c`` is closer than ``r_object``: ``[c - p, c - p_o, |c - p|, |c - p_o|]`` (eq. 1), plus, with
-  ``surface_velocity``, the velocity of ``c`` relative to the particle ``v_o + w x (c - p_o) - v_p``;
+  ``surface_velocity``, the velocity of the surface point at ``c`` relative to the particle's (per frame);
 * ``om``  object -> its mesh vertices: ``[m - p_o, |m - p_o|]``; ``mo`` the reverse: ``[p_o - m, |.|]``.
 
 Time convention: the state at frame t is the particle positions ``x[t-5..t]`` and the object poses
@@ -196,8 +196,10 @@ def build_graph(
         feats = [c - p, c - com_world[k], torch.linalg.norm(c - p, dim=-1, keepdim=True),
                  torch.linalg.norm(c - com_world[k], dim=-1, keepdim=True)]
         if surface_velocity:
-            v_c = lin[-1, k] + torch.linalg.cross(ang[-1, k].expand_as(c), c - com_world[k], dim=-1)
-            feats.append(v_c - vel[-1, hit])
+            # The displacement over the last step of the material surface point now at c (exactly the
+            # rigid motion v + w x r for small rotations), relative to the particle's own last one.
+            c_prev = TP.apply(poses[-2, k], TP.apply_inverse(pose_now[k], c))
+            feats.append((c - c_prev) - vel[-1, hit])
         ol_recv.append(hit)
         ol_send.append(torch.full_like(hit, k))
         ol_feat.append(torch.cat(feats, -1))

@@ -129,3 +129,26 @@ def test_hand_counted_tiny_scene():
     assert g.nodes["mesh"].shape == (8, 17) and g.edges["om"][0].numel() == 8 and g.nodes["object"].shape == (1, 32)
     ablated = build_graph(positions, poses, meshes, 0.0055, 0.0125, mesh_nodes=False)
     assert ablated.nodes["mesh"].shape[0] == 0 and ablated.edges["mo"][0].numel() == 0
+
+
+def test_surface_velocity_of_a_spinning_body():
+    """Liquid at rest next to a drum spinning about its axis: the feature is w x r at the closest point."""
+    drum = trimesh.creation.cylinder(radius=0.07, height=0.1, sections=64)
+    meshes = SceneMeshes.from_arrays([(drum.vertices, drum.faces)], [True], dtype=torch.float64)
+    w = 0.05  # rad per frame (3 rad/s at 60 fps) about z through the origin
+    poses = np.stack([P.make_pose([0, 0, 0], P.quat_from_axis_angle([0, 0, 1], w * t)) for t in range(6)])[:, None]
+    ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    pts = np.stack([0.076 * np.cos(ang), 0.076 * np.sin(ang), np.zeros_like(ang)], -1)
+    positions = torch.tensor(np.broadcast_to(pts, (6, 40, 3)).copy())
+    g = build_graph(positions, torch.tensor(poses), meshes, 0.009, 0.0144, mesh_nodes=False, surface_velocity=True)
+    r, s, f = g.edges["ol"]
+    assert r.numel() == 40
+    c = positions[-1][r] + f[:, :3]
+    expected = np.cross([0, 0, w], c.numpy())
+    # Finite rotation by w per frame: the chord differs from w x r by O(w^2).
+    np.testing.assert_allclose(f[:, 8:].numpy(), expected, atol=0.07 * w * w + 1e-9)
+    assert np.abs(f[:, 8:].numpy()).max() > 0.8 * w * 0.07
+    # Without spin the feature vanishes, whatever the particles do.
+    still = np.broadcast_to(poses[:1], poses.shape).copy()
+    g0 = build_graph(positions, torch.tensor(still), meshes, 0.009, 0.0144, mesh_nodes=False, surface_velocity=True)
+    np.testing.assert_allclose(g0.edges["ol"][2][:, 8:].numpy(), 0.0, atol=1e-12)

@@ -155,3 +155,24 @@ def test_ddp_two_cpu_ranks_hold_identical_weights(tiny_dataset, tmp_path):
 
     init = torch.cat([p.detach().flatten() for p in build_model("full", latent=16, steps=2).parameters()])
     assert not torch.equal(a, init)
+
+
+def test_both_simulators_share_the_contract(tiny_dataset):
+    """The same driver runs the ground truth and a learned simulator on one scene."""
+    import yaml
+
+    from fluidmanip.groundtruth.solver import PBFSolver
+    from fluidmanip.models.registry import build_model
+    from fluidmanip.rollout import simulate_scene
+    from fluidmanip.scenes.config import build_scene, scene_config_from_dict
+
+    with EpisodeFile(tiny_dataset) as ef:
+        cfg = scene_config_from_dict(yaml.safe_load(ef.load(0).attrs["config"]))
+    scene = build_scene(cfg, 0.006, 0.003)
+    gt = simulate_scene(PBFSolver(), scene, frames=8)
+    learned = simulate_scene(LearnedSimulator(build_model("ablated", latent=8, steps=1), GraphSettings(0.009, 0.0144,
+                                                                                                     mesh_nodes=False)),
+                             scene, frames=8)
+    assert gt.shape == learned.shape == (8, len(scene.particles), 3)
+    np.testing.assert_allclose(learned[0], scene.particles)
+    assert np.isfinite(learned).all()
