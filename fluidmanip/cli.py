@@ -121,7 +121,7 @@ def cmd_train(args) -> int:
 
 def cmd_rollout(args) -> int:
     from fluidmanip.rollout import rollout_file
-    from fluidmanip.training.checkpoint import simulator_from_checkpoint
+    from fluidmanip.checkpoint import simulator_from_checkpoint
 
     sim, ckpt = simulator_from_checkpoint(args.checkpoint, args.device)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],

@@ -39,7 +39,7 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     from fluidmanip.errors import DataError
     from fluidmanip.evaluation.evaluate import evaluate_file, write_report
     from fluidmanip.rollout import rollout_file
-    from fluidmanip.training.checkpoint import simulator_from_checkpoint
+    from fluidmanip.checkpoint import simulator_from_checkpoint
     from fluidmanip.viz.episode import episode_objects, snapshot_frames
     from fluidmanip.viz.render import render_snapshots, render_video
 

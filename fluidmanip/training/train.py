@@ -24,7 +24,7 @@ from fluidmanip.evaluation.metrics import chamfer_curve
 from fluidmanip.graph.build import batch_graphs
 from fluidmanip.models.registry import build_model, get_variant
 from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph, prepare_meshes
-from fluidmanip.training import checkpoint as C
+from fluidmanip import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 
 

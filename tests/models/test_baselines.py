@@ -9,7 +9,7 @@ from fluidmanip.geometry import pose as P
 from fluidmanip.geometry.oversample import mesh_edges, oversample
 from fluidmanip.graph.baseline import build_baseline_graph
 from fluidmanip.graph.build import SceneMeshes
-from fluidmanip.training import checkpoint as C
+from fluidmanip import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import train
 

@@ -17,7 +17,7 @@ from fluidmanip.integrator import acceleration, next_position
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.rollout import rollout
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
-from fluidmanip.training import checkpoint as C
+from fluidmanip import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import learning_rate, train
 

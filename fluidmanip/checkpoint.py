@@ -1,4 +1,4 @@
-"""Checkpoints: written atomically, loaded with ``weights_only=True``.
+"""Checkpoints: written atomically by training, loaded with ``weights_only=True`` by everything else.
 
 A checkpoint holds the model weights and normalization statistics, the optimizer, the step, the
 random generators' states, the resolved training config, the model variant and graph settings, so
