@@ -133,11 +133,33 @@ def cmd_rollout(args) -> int:
 def cmd_evaluate(args) -> int:
     from fluidmanip.evaluation.evaluate import evaluate_file, markdown, write_report
 
+    if args.suite:
+        return _evaluate_suite(args)
+    if args.rollouts is None:
+        raise FluidmanipError("give a rollout file, or --suite with --models and --checkpoints")
     result = evaluate_file(args.rollouts, leaks=not args.no_leaks)
     paths = write_report(result, args.out or Path(args.rollouts).parent, Path(args.rollouts).stem)
     print(markdown(result))
     for p in paths:
         print(p)
+    return 0
+
+
+def _evaluate_suite(args) -> int:
+    from fluidmanip.evaluation import suite as S
+
+    models = [m for m in (args.models or "").split(",") if m]
+    ckpts = [Path(c) for c in (args.checkpoints or "").split(",") if c]
+    if not models or len(models) != len(ckpts):
+        raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
+    out = args.out or Path("results") / args.suite
+    sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers)
+    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.frames)
+    summary = S.summarize(rollouts)
+    written = S.write_suite_report(summary, rollouts, out)
+    print(S.table1(summary, list(sets)))
+    for w in written:
+        print(w)
     return 0
 
 
@@ -200,10 +222,19 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--quiet", action="store_true")
     ro.set_defaults(func=cmd_rollout)
 
-    ev = sub.add_parser("evaluate", help="Chamfer, MSE and leaks of a rollout file (JSON, markdown, PNG)")
-    ev.add_argument("rollouts", type=Path)
+    ev = sub.add_parser("evaluate", help="Chamfer, MSE and leaks of a rollout file, or a whole suite (JSON, markdown, PNG)")
+    ev.add_argument("rollouts", type=Path, nargs="?", default=None)
     ev.add_argument("--out", type=Path, default=None, help="report folder (default: next to the rollout file)")
     ev.add_argument("--no-leaks", action="store_true", help="skip the (slower) leak count")
+    ev.add_argument("--suite", default=None, help="run a suite instead (paper): test sets, rollouts, Table 1, figures")
+    ev.add_argument("--models", default=None, help="comma-separated model labels, e.g. full,ablated,gns,mgn,mgn_star")
+    ev.add_argument("--checkpoints", default=None, help="comma-separated checkpoints, one per model")
+    ev.add_argument("--data-dir", type=Path, default=Path("data/suite"), help="where the suite's test sets live")
+    ev.add_argument("--episodes", type=int, default=10, help="episodes per test set (paper: 120)")
+    ev.add_argument("--seed", type=int, default=2, help="test-set seed (training sets use 1)")
+    ev.add_argument("--frames", type=int, default=None, help="frames per episode (default 415)")
+    ev.add_argument("--workers", type=int, default=1)
+    ev.add_argument("--device", default="cpu")
     ev.set_defaults(func=cmd_evaluate)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")

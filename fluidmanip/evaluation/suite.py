@@ -1,0 +1,189 @@
+"""The paper's evaluation suite: Table 1, Figure 9 and the rollout snapshots, from one command.
+
+Stages pass files: test sets are episode files (generated when missing), every model's rollout on
+every set is a rollout file under ``OUT/rollouts/``, and the tables and figures are computed from
+those files alone, so a rerun only redoes what is missing.
+
+    fluidmanip evaluate --suite paper --models full,ablated,gns,mgn,mgn_star \\
+        --checkpoints runs/full/checkpoint.pt,...  --data-dir data/suite --out results/paper
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fluidmanip.evaluation.evaluate import HISTORY, evaluate_file
+from fluidmanip.errors import ConfigError
+
+# Test-set name -> scene family (the paper's Table 1 rows, plus the teapot of its Figure 1).
+SUITES = {
+    "paper": {
+        "Translation": "translation",
+        "Rotation": "rotation",
+        "Full-Body": "fullbody",
+        "Wine-Beaker": "wine_beaker",
+        "Martini-Bottle": "martini_bottle",
+        "Teapot": "teapot",
+    },
+}
+SNAPSHOT_SETS = ("Wine-Beaker", "Martini-Bottle")
+
+
+def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int | None, workers: int = 1) -> dict[str, Path]:
+    """Episode files of the suite's test sets under ``data_dir`` (generated, or resumed, when incomplete)."""
+    from fluidmanip.data.generate import generate
+
+    if suite not in SUITES:
+        raise ConfigError(f"unknown suite {suite!r}; choose one of {', '.join(SUITES)}")
+    out = {}
+    for name, family in SUITES[suite].items():
+        path = Path(data_dir) / f"{family}-test.h5"
+        generate(family, episodes, seed, path, workers=workers, frames=frames, progress=True)
+        out[name] = path
+    return out
+
+
+def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
+                 frames: int | None = None) -> dict[tuple[str, str], Path]:
+    """Roll every model out on every set; an existing rollout file is kept."""
+    from fluidmanip.checkpoint import simulator_from_checkpoint
+    from fluidmanip.rollout import rollout_file
+
+    paths = {}
+    for model, ckpt in checkpoints.items():
+        sim = None
+        for name, data in sets.items():
+            path = out / "rollouts" / f"{model}-{name}.h5"
+            if not path.exists():
+                if sim is None:
+                    sim, _ = simulator_from_checkpoint(ckpt, device)
+                rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames)
+            paths[(model, name)] = path
+    return paths
+
+
+def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
+    """Per (model, set): mean and std over episodes of the mean Chamfer (mm), its step-wise curve
+    (mean, median, median absolute deviation), and ms per step."""
+    out = {}
+    for (model, name), path in rollouts.items():
+        r = evaluate_file(path, leaks=True)
+        curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
+        med = np.median(curves, 0)
+        out.setdefault(model, {})[name] = {
+            "chamfer_mm_mean": r["chamfer_mm_mean"],
+            "chamfer_mm_std": r["chamfer_mm_std"],
+            "ms_per_step": r["ms_per_step_mean"],
+            "particles": int(np.mean([e["particles"] for e in r["episodes"]])),
+            "episodes": len(r["episodes"]),
+            "leak_fraction_predicted": float(np.mean([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "curve_mean": curves.mean(0).tolist(),
+            "curve_median": med.tolist(),
+            "curve_mad": np.median(np.abs(curves - med), 0).tolist(),
+            "rollouts": str(path),
+        }
+    return out
+
+
+def table1(summary: dict, sets: list[str]) -> str:
+    """Markdown Table 1: mean ± std Chamfer (mm) per model and set, best per row in bold."""
+    models = list(summary)
+    lines = ["| Test set | N | " + " | ".join(models) + " |", "|---|---|" + "---|" * len(models)]
+    for name in sets:
+        vals = [summary[m].get(name, {}).get("chamfer_mm_mean", np.nan) for m in models]
+        best = int(np.nanargmin(vals)) if np.isfinite(vals).any() else -1
+        n = next((summary[m][name]["particles"] for m in models if name in summary[m]), 0)
+        cells = []
+        for i, m in enumerate(models):
+            if name not in summary[m]:
+                cells.append("–")
+                continue
+            cell = f"{summary[m][name]['chamfer_mm_mean']:.2f} ± {summary[m][name]['chamfer_mm_std']:.2f}"
+            cells.append(f"**{cell}**" if i == best else cell)
+        lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def figure9(summary: dict, sets: list[str], path: Path) -> Path:
+    """Step-wise Chamfer curves per set (one panel each), one line per model, median ± MAD bands."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cols = min(3, len(sets))
+    rows = int(np.ceil(len(sets) / cols))
+    fig = Figure(figsize=(4.2 * cols, 3.2 * rows), dpi=130)
+    FigureCanvasAgg(fig)
+    for i, name in enumerate(sets):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        for model in summary:
+            if name not in summary[model]:
+                continue
+            s = summary[model][name]
+            t = np.arange(len(s["curve_mean"]))
+            med, mad = np.array(s["curve_median"]), np.array(s["curve_mad"])
+            (line,) = ax.plot(t[HISTORY + 1:], np.array(s["curve_mean"])[HISTORY + 1:], label=model, lw=1.4)
+            ax.fill_between(t[HISTORY + 1:], np.maximum(med - mad, 0)[HISTORY + 1:], (med + mad)[HISTORY + 1:],
+                            color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("frame")
+        ax.set_ylabel("Chamfer (mm)")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0) -> Path | None:
+    """Ground truth and every model's rollout of one episode of set ``name``, side by side over time."""
+    import h5py
+
+    from fluidmanip.viz.render import RenderObject, render_snapshots
+
+    panels, objects = [], None
+    for (model, set_name), rpath in rollouts.items():
+        if set_name != name:
+            continue
+        with h5py.File(rpath, "r") as f:
+            key = sorted(f["episodes"])[episode]
+            g = f["episodes"][key]
+            if objects is None:
+                panels.append(("ground truth", g["positions"][()]))
+                objects = []
+                for k, (obj_name, mesh) in enumerate(zip(g.attrs["object_names"], g.attrs["object_meshes"])):
+                    mesh = mesh.decode() if isinstance(mesh, bytes) else str(mesh)
+                    objects.append(RenderObject(name=str(obj_name), vertices=f["meshes"][mesh]["vertices"][()],
+                                                faces=f["meshes"][mesh]["faces"][()], poses=g["poses"][()][:, k],
+                                                is_floor=bool(g.attrs["object_plane"][k])))
+            panels.append((model, g["predicted"][()]))
+    if objects is None:
+        return None
+    frames = len(panels[0][1])
+    render_snapshots(path, panels, objects, sorted({int(x) for x in np.linspace(HISTORY, frames - 1, 5)}))
+    return path
+
+
+def write_suite_report(summary: dict, rollouts: dict, out: Path) -> list[Path]:
+    sets = list(dict.fromkeys(name for _, name in rollouts))
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for p, text in ((out / "table1.md", table1(summary, sets)), (out / "results.json", json.dumps(summary, indent=1))):
+        tmp = p.with_name(p.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, p)
+        written.append(p)
+    written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
+    for name in SNAPSHOT_SETS:
+        if name in sets:
+            p = snapshots(rollouts, name, out / f"snapshots_{name.lower().replace('-', '_')}.png")
+            if p:
+                written.append(p)
+    return written

@@ -1,0 +1,40 @@
+"""The suite command end to end on two tiny models and short test sets."""
+
+import json
+import subprocess
+import sys
+
+import os
+
+from fluidmanip.evaluation.suite import table1
+from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train import train
+
+
+def test_table_marks_the_best_per_row():
+    summary = {"a": {"S": {"chamfer_mm_mean": 2.0, "chamfer_mm_std": 0.1, "particles": 10}},
+               "b": {"S": {"chamfer_mm_mean": 1.0, "chamfer_mm_std": 0.2, "particles": 10}}}
+    row = table1(summary, ["S"]).splitlines()[-1]
+    assert row == "| S | 10 | 2.00 ± 0.10 | **1.00 ± 0.20** |"
+
+
+def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
+    ckpts = []
+    for model in ("full", "gns"):
+        cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / model), model=model, latent=8, processor_steps=1,
+                          steps=2, stats_samples=2, valid_every=0)
+        ckpts.append(str(train(cfg, progress=False).checkpoint))
+    import fluidmanip.evaluation.suite as S
+
+    monkeypatch.setitem(S.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
+    from fluidmanip import cli
+
+    code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
+                     "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res")])
+    assert code == 0
+    res = json.loads((tmp_path / "res" / "results.json").read_text())
+    assert set(res) == {"full", "gns"} and set(res["full"]) == {"Rotation", "Wine-Beaker"}
+    table = (tmp_path / "res" / "table1.md").read_text()
+    assert table.count("**") == 4  # one best cell per row
+    assert (tmp_path / "res" / "figure9_chamfer_curves.png").stat().st_size > 5000
+    assert (tmp_path / "res" / "snapshots_wine_beaker.png").exists()
