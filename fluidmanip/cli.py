@@ -163,6 +163,24 @@ def _evaluate_suite(args) -> int:
     return 0
 
 
+def cmd_benchmark_step(args) -> int:
+    from fluidmanip.evaluation.timing import benchmark, table
+
+    models = [m for m in args.models.split(",") if m]
+    from fluidmanip.models.registry import get_variant
+
+    for m in models:
+        get_variant(m)
+    result = benchmark(models, args.sizes, args.latent, args.steps, args.device, args.repeats)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(json.dumps(result, indent=1))
+        os.replace(tmp, args.out)
+    print(table(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -236,6 +254,18 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, default=1)
     ev.add_argument("--device", default="cpu")
     ev.set_defaults(func=cmd_evaluate)
+
+    b = sub.add_parser("benchmark", help="timing benchmarks")
+    bsub = b.add_subparsers(dest="what", required=True)
+    bs = bsub.add_parser("step", help="ms per learned step (graph + network) and peak memory vs particle count")
+    bs.add_argument("--models", default="full,ablated", help="comma-separated registry names")
+    bs.add_argument("--sizes", type=int, nargs="*", default=[1000, 2000, 4000, 8000, 16000])
+    bs.add_argument("--latent", type=int, default=128)
+    bs.add_argument("--steps", type=int, default=10, help="processor blocks")
+    bs.add_argument("--repeats", type=int, default=3)
+    bs.add_argument("--device", default="cpu")
+    bs.add_argument("--out", type=Path, default=None, help="JSON output file")
+    bs.set_defaults(func=cmd_benchmark_step)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")

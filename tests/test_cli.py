@@ -72,3 +72,13 @@ def test_demo_with_the_shipped_model(tmp_path):
     report = json.loads(r.stdout[r.stdout.index("{"):])
     assert report["particles"] > 500 and report["chamfer_mm"] >= 0
     assert (tmp_path / "demo-out" / "demo.png").exists() and (tmp_path / "demo-out" / "demo-chamfer.png").exists()
+
+
+def test_benchmark_step_command(tmp_path):
+    out = tmp_path / "step.json"
+    r = cli("benchmark", "step", "--models", "full,gns", "--sizes", "300", "--latent", "8", "--steps", "1", "--repeats", "1",
+            "--out", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert {r["model"] for r in rows} == {"full", "gns"} and len(rows) == 3
+    assert rows[0]["ratio_to_full"] == 1.0 and rows[0]["graph_ms"] > 0
+    assert "x full" in r.stdout
