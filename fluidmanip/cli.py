@@ -181,6 +181,18 @@ def cmd_benchmark_step(args) -> int:
     return 0
 
 
+def cmd_benchmark_radii(args) -> int:
+    from fluidmanip.evaluation.radii import plot_radius_study, radius_study
+
+    result = radius_study(args.data, episodes=args.episodes)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "radii.json").write_text(json.dumps(result, indent=1))
+    plot_radius_study(result, args.out / "radii.png")
+    for r, n in zip(result["r_l_spacings"], result["mean_liquid_neighbours"]):
+        print(f"r_l = {r:.2f} s: {n:.1f} neighbours")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -266,6 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--device", default="cpu")
     bs.add_argument("--out", type=Path, default=None, help="JSON output file")
     bs.set_defaults(func=cmd_benchmark_step)
+
+    br = bsub.add_parser("radii", help="connectivity against r_l and r_ol (the paper's Figure 10)")
+    br.add_argument("data", type=Path)
+    br.add_argument("--out", type=Path, default=Path("results/radii"))
+    br.add_argument("--episodes", type=int, default=3)
+    br.set_defaults(func=cmd_benchmark_radii)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")

@@ -82,3 +82,14 @@ def test_benchmark_step_command(tmp_path):
     assert {r["model"] for r in rows} == {"full", "gns"} and len(rows) == 3
     assert rows[0]["ratio_to_full"] == 1.0 and rows[0]["graph_ms"] > 0
     assert "x full" in r.stdout
+
+
+def test_radius_study_command(tiny_dataset, tmp_path):
+    r = cli("benchmark", "radii", tiny_dataset, "--out", tmp_path, "--episodes", "1")
+    res = json.loads((tmp_path / "radii.json").read_text())
+    n = res["mean_liquid_neighbours"]
+    assert all(b >= a for a, b in zip(n, n[1:]))  # more neighbours at larger radii
+    i = res["r_l_spacings"].index(1.5)
+    assert 5 <= n[i] <= 18  # at most the 18 lattice neighbours of the bulk; a thin layer has many surface particles
+    assert res["particles_in_contact"][-1] > res["particles_in_contact"][0]
+    assert (tmp_path / "radii_rl.png").exists() and (tmp_path / "radii_rol.png").exists()
