@@ -14,7 +14,7 @@ latent: 64
 processor_steps: 5
 mlp_layers: 2
 batch_size: 2
-steps: 10000
+steps: 12000
 # A short schedule learns faster from a higher start than the paper's 1e-4 -> 1e-6 over 2M steps.
 lr_init: 5.0e-4
 lr_final: 5.0e-6
