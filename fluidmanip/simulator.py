@@ -63,24 +63,27 @@ class LearnedSimulator:
         self.model = model
         self.settings = settings
         self.device = torch.device(device)
+        # Tensors follow the model's precision (float64 models give exact gradient checks).
+        self.dtype = next(model.parameters(), torch.zeros(())).dtype if hasattr(model, "parameters") else torch.float32
         self.meshes: SceneMeshes | None = None
 
     def set_meshes(self, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, planes=None) -> None:
         """Use these objects (``(vertices, faces)`` per object, body frame) from now on."""
-        self.meshes = prepare_meshes(self.settings, SceneMeshes.from_arrays(meshes, kinematic, device=self.device, planes=planes))
+        self.meshes = prepare_meshes(self.settings, SceneMeshes.from_arrays(meshes, kinematic, device=self.device, planes=planes,
+                                                                            dtype=self.dtype))
 
     def init(self, scene: Scene) -> State:
         """Frame 0 from the scene's initial particles, at rest (a zero-velocity history)."""
         self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects],
                         [o.plane for o in scene.objects])
-        x = torch.as_tensor(np.asarray(scene.particles), dtype=torch.float32, device=self.device)
-        u = torch.as_tensor(np.asarray(scene.poses[0]), dtype=torch.float32, device=self.device)
+        x = torch.as_tensor(np.asarray(scene.particles), dtype=self.dtype, device=self.device)
+        u = torch.as_tensor(np.asarray(scene.poses[0]), dtype=self.dtype, device=self.device)
         return self.init_from(x.expand(HISTORY + 1, *x.shape), u.expand(HISTORY, *u.shape))
 
     def init_from(self, positions: torch.Tensor, poses: torch.Tensor, frame: int = 0) -> State:
         """A state from known history: positions ``[H + 1, N, 3]`` (frames t-H .. t), poses ``[H, Q, 7]`` (t-H+1 .. t)."""
-        positions = torch.as_tensor(positions, dtype=torch.float32, device=self.device)
-        poses = torch.as_tensor(poses, dtype=torch.float32, device=self.device)
+        positions = torch.as_tensor(positions, dtype=self.dtype, device=self.device)
+        poses = torch.as_tensor(poses, dtype=self.dtype, device=self.device)
         return State(positions[-1], positions[-1] - positions[-2], poses[-1], frame, positions, poses)
 
     def acceleration(self, states: list[State], controls: list[torch.Tensor], meshes: list[SceneMeshes]) -> list[torch.Tensor]:
@@ -95,7 +98,7 @@ class LearnedSimulator:
 
     def step(self, state: State, controls) -> State:
         """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
-        controls = torch.as_tensor(controls, dtype=torch.float32, device=self.device)
+        controls = torch.as_tensor(controls, dtype=self.dtype, device=self.device)
         if controls.shape != state.pose_history.shape[1:]:
             raise ValueError(f"controls must have shape {tuple(state.pose_history.shape[1:])}, got {tuple(controls.shape)}")
         (a,) = self.acceleration([state], [controls], [self.meshes])

@@ -1,0 +1,186 @@
+"""Gradient-based MPC pouring through the learned simulator (the paper's §4.5, with a fix for overfilling).
+
+The jug starts upright next to the cup; the control is its rotational acceleration about one world
+axis (through a pivot on its rim) per frame. Every ``replan`` frames, Adam optimises the next
+``horizon`` accelerations by back-propagating a two-stage cost through a rollout of the learned
+model (activation checkpointing per step keeps memory flat in the horizon), then the first
+``replan`` of them are applied.
+
+* Stage 1: mean squared distance of all particles to a target point on the jug's rim nearest the
+  cup, which tilts the jug until liquid flows.
+* Stage 2: the squared tilt angle, which brings the jug back upright.
+
+The paper switches stages once the measured fill level reaches the target, and overfills at high
+targets because liquid keeps flowing while the jug returns. With ``predict_outflow`` the switch
+happens earlier: at every replanning the model rolls out "return upright now" over the horizon
+and stage 2 starts as soon as that predicted final fill reaches the target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch.utils.checkpoint import checkpoint
+
+from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.integrator import next_position
+from fluidmanip.simulator import LearnedSimulator, make_graph
+
+
+@dataclass(frozen=True)
+class PourTask:
+    """Geometry of the pouring task (world frame, metres, radians)."""
+
+    jug: int  # index of the jug among the scene's objects
+    cup: int  # index of the cup
+    axis: tuple[float, float, float]  # world rotation axis (tilting the jug's top toward the cup is positive)
+    pivot: tuple[float, float, float]  # body-frame rotation pivot on the jug (its rim point nearest the cup)
+    target: tuple[float, float, float]  # body-frame stage-1 attractor (the same rim point)
+    fill: float  # target fill level, fraction of the cup's cavity
+
+
+@dataclass
+class MPCSettings:
+    horizon: int = 30  # frames planned ahead
+    replan: int = 5  # frames applied per plan
+    iterations: int = 8  # Adam steps per plan
+    lr: float = 2e-3  # Adam step on the accelerations (rad / frame^2)
+    init_scale: float = 1e-3  # random initial accelerations (rad / frame^2)
+    max_angle: float = 2.6  # tilt is clamped to [-0.2, max_angle] rad
+    smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
+    predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
+    seed: int = 0
+    checkpointing: bool = True  # activation checkpointing per step
+
+
+def tilt_poses(pose0: torch.Tensor, task: PourTask, theta: torch.Tensor) -> torch.Tensor:
+    """Jug poses ``[H, 7]`` tilted by ``theta`` ``[H]`` about ``task.axis`` through the pivot."""
+    axis = torch.as_tensor(task.axis, dtype=theta.dtype, device=theta.device)
+    axis = axis / torch.linalg.norm(axis)
+    pivot_b = torch.as_tensor(task.pivot, dtype=theta.dtype, device=theta.device)
+    c = TP.apply(pose0, pivot_b)
+    q = TP.quat_mul(TP.quat_from_rotvec(axis * theta[:, None]), pose0[3:].expand(theta.shape[0], 4))
+    p = c - TP.quat_rotate(q, pivot_b.expand(theta.shape[0], 3))
+    return torch.cat([p, q], -1)
+
+
+def integrate_angles(alpha: torch.Tensor, theta0: torch.Tensor, omega0: torch.Tensor, max_angle: float):
+    """Angles ``[H]`` and rates from accelerations ``[H]`` (per frame), clamped smoothly to the allowed range."""
+    omega = omega0 + torch.cumsum(alpha, 0)
+    theta = theta0 + torch.cumsum(omega, 0)
+    return theta.clamp(-0.2, max_angle), omega
+
+
+def _step(sim: LearnedSimulator, meshes, hist, pose_hist, control):
+    poses = torch.cat([pose_hist, control[None]], 0)
+    g = make_graph(sim.settings, hist, poses, meshes)
+    a = sim.model.target.inverse(sim.model(g))
+    x_next = next_position(hist[-1], hist[-2], a)
+    return torch.cat([hist[1:], x_next[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
+
+
+def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Tensor, others: torch.Tensor, pose0: torch.Tensor,
+                 task: PourTask, alpha: torch.Tensor, theta0, omega0, stage: int, settings: MPCSettings):
+    """Cost of applying ``alpha`` ``[H]`` from the state (``hist`` ``[H+1, N, 3]``, ``pose_hist`` ``[H, Q, 7]``).
+
+    ``others`` ``[H, Q, 7]`` holds every object's poses over the horizon (the jug's are replaced).
+    Returns ``(cost, final positions [N, 3])``.
+    """
+    theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle)
+    jug = tilt_poses(pose0, task, theta)
+    target_b = torch.as_tensor(task.target, dtype=alpha.dtype, device=alpha.device)
+    cost = settings.smooth * torch.sum(alpha**2)
+    for t in range(alpha.shape[0]):
+        control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
+        if settings.checkpointing and torch.is_grad_enabled():
+            hist, pose_hist = checkpoint(lambda h, p, c: _step(sim, sim.meshes, h, p, c), hist, pose_hist, control,
+                                         use_reentrant=False)
+        else:
+            hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+        if stage == 1:
+            cost = cost + torch.mean(torch.sum((hist[-1] - TP.apply(jug[t], target_b)) ** 2, -1))
+        else:
+            cost = cost + theta[t] ** 2
+    return cost, hist[-1]
+
+
+@dataclass
+class MPCResult:
+    jug_poses: np.ndarray  # [T, 7] applied jug poses (frame 0 = start)
+    angles: np.ndarray  # [T] tilt (rad)
+    fill_model: np.ndarray  # [T] fill level measured in the learned rollout
+    positions: np.ndarray  # [T, N, 3] the learned rollout
+    stage_switch: int | None = None  # frame at which stage 2 began
+    log: list = field(default_factory=list)
+
+
+def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, frames: int, fill_fn,
+            settings: MPCSettings | None = None, progress: bool = False) -> MPCResult:
+    """Plan and apply ``frames`` frames of jug accelerations.
+
+    Args:
+        hist0: ``[H + 1, N, 3]`` initial position history (the liquid at rest in the upright jug).
+        poses: ``[frames + H, Q, 7]`` poses of every object over time (the jug's entries are replaced).
+        fill_fn: positions ``[N, 3]`` (numpy) -> fill fraction of the cup.
+    """
+    settings = settings or MPCSettings()
+    dev, dt = sim.device, sim.dtype
+    h = hist0.shape[0] - 1
+    poses_t = torch.as_tensor(poses, dtype=dt, device=dev)
+    pose0 = poses_t[h - 1, task.jug].clone()
+    hist = hist0.to(dev, dt)
+    pose_hist = poses_t[:h].clone()
+    gen = torch.Generator().manual_seed(settings.seed)
+    alpha = (torch.randn(settings.horizon, generator=gen, dtype=dt) * settings.init_scale).to(dev)
+    theta = torch.zeros((), dtype=dt, device=dev)
+    omega = torch.zeros((), dtype=dt, device=dev)
+    stage, switch = 1, None
+    out_pos, out_theta, out_fill = [hist[-1].detach().cpu().numpy()], [0.0], [float(fill_fn(hist[-1].detach().cpu().numpy()))]
+    log = []
+    steps = range(0, frames, settings.replan)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc=f"mpc fill {task.fill:.2f}", unit="plan")
+    for f0 in steps:
+        others = poses_t[h + f0:h + f0 + settings.horizon]
+        if others.shape[0] < settings.horizon:
+            others = torch.cat([others, others[-1:].expand(settings.horizon - others.shape[0], -1, -1)], 0)
+        if stage == 1 and settings.predict_outflow:
+            with torch.no_grad():
+                # Return upright at a constant rate over half the horizon, then hold; where does the fill end?
+                n_back = max(settings.horizon // 2, 1)
+                back = torch.zeros(settings.horizon, dtype=dt, device=dev)
+                back[0] = -theta / n_back - omega
+                if n_back < settings.horizon:
+                    back[n_back] = theta / n_back
+                _, x_end = rollout_cost(sim, hist, pose_hist, others, pose0, task, back, theta, omega, 2, settings)
+                if fill_fn(x_end.cpu().numpy()) >= task.fill:
+                    stage, switch = 2, f0
+        alpha = alpha.detach().requires_grad_(True)
+        opt = torch.optim.Adam([alpha], lr=settings.lr)
+        for _ in range(settings.iterations):
+            cost, _ = rollout_cost(sim, hist, pose_hist, others, pose0, task, alpha, theta, omega, stage, settings)
+            opt.zero_grad()
+            cost.backward()
+            opt.step()
+        log.append({"frame": f0, "stage": stage, "cost": float(cost)})
+        with torch.no_grad():
+            th, om = integrate_angles(alpha, theta, omega, settings.max_angle)
+            jug = tilt_poses(pose0, task, th)
+            for t in range(min(settings.replan, frames - f0)):
+                control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
+                hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+                out_pos.append(hist[-1].cpu().numpy())
+                out_theta.append(float(th[t]))
+                out_fill.append(float(fill_fn(out_pos[-1])))
+            k = min(settings.replan, frames - f0)
+            theta, omega = th[k - 1], om[k - 1]
+            alpha = torch.cat([alpha[k:], torch.zeros(k, dtype=dt, device=dev)]).detach()
+        if stage == 1 and not settings.predict_outflow and out_fill[-1] >= task.fill:
+            stage, switch = 2, f0 + k
+    angles = np.array(out_theta)
+    jug_poses = tilt_poses(pose0, task, torch.as_tensor(angles, dtype=dt, device=dev)).cpu().numpy()
+    return MPCResult(jug_poses, angles, np.array(out_fill), np.stack(out_pos), switch, log)

@@ -1,0 +1,62 @@
+"""Gradients of the MPC cost with respect to the controls match finite differences."""
+
+import numpy as np
+import torch
+import trimesh
+
+from fluidmanip.control.mpc import MPCSettings, PourTask, rollout_cost, tilt_poses
+from fluidmanip.geometry import pose as P
+from fluidmanip.models.registry import build_model
+from fluidmanip.simulator import GraphSettings, LearnedSimulator
+
+
+def setup():
+    torch.manual_seed(0)
+    model = build_model("full", latent=8, steps=2).double()
+    with torch.no_grad():
+        for name, buf in model.named_buffers():
+            if name.endswith("std"):
+                buf.fill_(0.01)
+        model.target.std.fill_(1e-4)
+    sim = LearnedSimulator(model, GraphSettings(0.009, 0.0144))
+    outer = trimesh.creation.box([0.06, 0.06, 0.08])
+    sim.set_meshes([(outer.vertices, outer.faces)], [True])
+    rng = np.random.default_rng(1)
+    x = torch.tensor(rng.uniform(-0.02, 0.02, (60, 3)) + [0.0, 0.0, 0.048])  # particles above the box's top face
+    hist = x.expand(6, 60, 3).clone()
+    pose0 = torch.tensor(P.IDENTITY)
+    pose_hist = pose0.expand(5, 1, 7).clone()
+    task = PourTask(jug=0, cup=0, axis=(1.0, 0.0, 0.0), pivot=(0.0, 0.03, 0.04), target=(0.0, 0.03, 0.04), fill=0.3)
+    return sim, hist, pose_hist, pose0, task
+
+
+def test_tilt_poses_rotate_about_the_pivot():
+    task = PourTask(jug=0, cup=0, axis=(1.0, 0.0, 0.0), pivot=(0.0, 0.03, 0.04), target=(0, 0, 0), fill=0.1)
+    pose0 = torch.tensor(P.make_pose([0.1, 0.2, 0.3]))
+    poses = tilt_poses(pose0, task, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
+    pivot_world = P.apply(poses.numpy(), np.array(task.pivot))
+    np.testing.assert_allclose(pivot_world, np.broadcast_to(pivot_world[0], (3, 3)), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(P.quat_to_rotvec(poses[2, 3:].numpy())), 1.0, atol=1e-12)
+
+
+def test_cost_gradients_match_finite_differences():
+    sim, hist, pose_hist, pose0, task = setup()
+    others = pose0.expand(3, 1, 7).clone()
+    zero = torch.zeros((), dtype=torch.float64)
+    for stage in (1, 2):
+        for ckpt in (True, False):
+            settings = MPCSettings(checkpointing=ckpt)
+            alpha = torch.tensor([0.01, -0.004, 0.006], dtype=torch.float64, requires_grad=True)
+            cost, _ = rollout_cost(sim, hist, pose_hist, others, pose0, task, alpha, zero, zero, stage, settings)
+            (grad,) = torch.autograd.grad(cost, alpha)
+            eps = 1e-6
+            fd = []
+            for i in range(3):
+                d = torch.zeros(3, dtype=torch.float64)
+                d[i] = eps
+                with torch.no_grad():
+                    cp, _ = rollout_cost(sim, hist, pose_hist, others, pose0, task, alpha + d, zero, zero, stage, settings)
+                    cm, _ = rollout_cost(sim, hist, pose_hist, others, pose0, task, alpha - d, zero, zero, stage, settings)
+                fd.append((cp - cm) / (2 * eps))
+            np.testing.assert_allclose(grad.numpy(), np.array(fd), rtol=1e-4, atol=1e-9)
+            assert np.abs(grad.numpy()).max() > 0
