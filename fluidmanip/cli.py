@@ -193,6 +193,20 @@ def cmd_benchmark_radii(args) -> int:
     return 0
 
 
+def cmd_control_pour(args) -> int:
+    from fluidmanip.control.mpc import MPCSettings
+    from fluidmanip.control.pour import run_pour
+
+    if not 0.0 < args.target < 1.0:
+        raise FluidmanipError(f"--target is a fraction of the cup's volume in (0, 1), got {args.target}")
+    settings = MPCSettings(horizon=args.horizon, replan=args.replan, iterations=args.iterations,
+                           predict_outflow=not args.paper_switch)
+    report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
+                      video=not args.no_video)
+    print(json.dumps(report, indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -284,6 +298,21 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--out", type=Path, default=Path("results/radii"))
     br.add_argument("--episodes", type=int, default=3)
     br.set_defaults(func=cmd_benchmark_radii)
+
+    c = sub.add_parser("control", help="control through the learned model")
+    csub = c.add_subparsers(dest="task", required=True)
+    cp = csub.add_parser("pour", help="MPC pouring to a target fill level, replayed in the ground truth")
+    cp.add_argument("--target", type=float, required=True, help="fill level, fraction of the cup's volume")
+    cp.add_argument("--checkpoint", type=Path, required=True)
+    cp.add_argument("--out", type=Path, default=Path("results/pour"))
+    cp.add_argument("--frames", type=int, default=300)
+    cp.add_argument("--horizon", type=int, default=30)
+    cp.add_argument("--replan", type=int, default=5)
+    cp.add_argument("--iterations", type=int, default=8)
+    cp.add_argument("--seed", type=int, default=0)
+    cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
+    cp.add_argument("--no-video", action="store_true")
+    cp.set_defaults(func=cmd_control_pour)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")

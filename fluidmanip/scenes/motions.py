@@ -201,3 +201,15 @@ def velocities(pose0, frames, dt, linear: list = (), angular: list = (), pivot=(
         v = v + smooth(nv, max(smoothing // 4, 1))
         w = w + smooth(nw, max(smoothing // 4, 1))
     return integrate_velocities(pose0, v, w, dt, pivot)
+
+
+@register_motion("trajectory")
+def trajectory(pose0, frames, dt, poses: list):
+    """Explicit poses, one ``[px, py, pz, qx, qy, qz, qw]`` per frame (the last is held if there are fewer)."""
+    arr = np.asarray(poses, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 7 or len(arr) == 0:
+        raise ValueError("poses must be a list of [px, py, pz, qx, qy, qz, qw]")
+    out = np.repeat(arr[-1:], frames, axis=0)
+    out[:min(frames, len(arr))] = arr[:frames]
+    out[:, 3:] = P.quat_normalize(out[:, 3:])
+    return out

@@ -60,3 +60,24 @@ def test_cost_gradients_match_finite_differences():
                 fd.append((cp - cm) / (2 * eps))
             np.testing.assert_allclose(grad.numpy(), np.array(fd), rtol=1e-4, atol=1e-9)
             assert np.abs(grad.numpy()).max() > 0
+
+
+def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
+    """A few frames of MPC with a tiny model, then the ground-truth replay (smoke test of the whole command)."""
+    import json
+    import subprocess
+    import sys
+
+    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train import train
+
+    ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
+                           stats_samples=2, valid_every=0), progress=False).checkpoint
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "control", "pour", "--target", "0.3", "--checkpoint", str(ck),
+                        "--out", str(tmp_path / "pour"), "--frames", "6", "--horizon", "4", "--replan", "3", "--iterations", "1",
+                        "--no-video"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads((tmp_path / "pour" / "report.json").read_text())
+    assert 0.0 <= report["fill_ground_truth"] <= 1.0 and 0.0 <= report["fill_model"] <= 1.0
+    data = np.load(tmp_path / "pour" / "controls.npz")
+    assert data["jug_poses"].shape == (7, 7) and (tmp_path / "pour" / "fill.png").exists()

@@ -1,0 +1,91 @@
+"""`fluidmanip control pour`: MPC to a target fill level through the learned model, checked in the ground truth."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fluidmanip.config import to_dict
+from fluidmanip.scenes.config import ObjectConfig, SceneConfig, build_scene
+
+
+def pour_scene(seed: int, frames: int) -> tuple[SceneConfig, dict]:
+    """Vase jug upright beside the Martini cup (the training layout), held still; and the task geometry."""
+    from fluidmanip.scenes.catalog import _pour_layout, count, dims, floor
+    from fluidmanip.scenes.config import FillConfig
+
+    rng = np.random.default_rng(seed)
+    jug, cup, d, pivot = _pour_layout(rng, "vase", "martini")
+    jug = ObjectConfig(**{**jug.__dict__, "motion": {"type": "static"}})
+    axis = np.cross([0.0, 0.0, 1.0], d)
+    cfg = SceneConfig(name="pour_control", objects=(floor(), cup, jug), liquid=(FillConfig("jug", count(1000, 0.006)),),
+                      frames=frames, info={"family": "pour_control", "seed": seed})
+    return cfg, {"axis": axis.tolist(), "pivot": list(pivot)}
+
+
+def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed: int = 0, settings=None,
+             video: bool = True) -> dict:
+    from fluidmanip.checkpoint import simulator_from_checkpoint
+    from fluidmanip.control.fill import cavity_volume, fill_fraction
+    from fluidmanip.control.mpc import MPCSettings, PourTask, run_mpc
+    from fluidmanip.geometry.query import BodyMesh
+    from fluidmanip.graph.build import HISTORY
+    from fluidmanip.groundtruth.params import PBFParams
+    from fluidmanip.groundtruth.solver import PBFSolver, simulate
+    from fluidmanip.viz.render import plot_curves
+
+    out.mkdir(parents=True, exist_ok=True)
+    sim, ckpt = simulator_from_checkpoint(checkpoint)
+    spacing = float(ckpt.get("spacing", 0.006))
+    params = PBFParams(spacing=spacing)
+    cfg, geo = pour_scene(seed, frames + HISTORY + 1)
+    scene = build_scene(cfg, spacing, params.rest_separation)
+    cup_i, jug_i = scene.index("cup"), scene.index("jug")
+    cup = BodyMesh(scene.objects[cup_i].vertices, scene.objects[cup_i].faces)
+    cavity = cavity_volume(cup)
+    fill_fn = lambda x: fill_fraction(cup, scene.poses[0, cup_i], x, spacing, cavity)  # noqa: E731
+    gt = PBFSolver(params)
+    state = gt.init(scene)  # the liquid settled in the upright jug
+    sim.init(scene)
+    x0 = torch.as_tensor(state.positions, dtype=sim.dtype)
+    task = PourTask(jug=jug_i, cup=cup_i, axis=tuple(geo["axis"]), pivot=tuple(geo["pivot"]), target=tuple(geo["pivot"]), fill=target)
+    result = run_mpc(sim, x0.expand(HISTORY + 1, *x0.shape), scene.poses, task, frames, fill_fn, settings or MPCSettings(),
+                     progress=True)
+    # Replay the optimised jug motion in the ground truth.
+    jug_traj = np.concatenate([np.repeat(result.jug_poses[:1], HISTORY, 0), result.jug_poses], 0)
+    objects = list(cfg.objects)
+    objects[jug_i] = ObjectConfig(**{**objects[jug_i].__dict__, "motion": {"type": "trajectory", "poses": jug_traj.tolist()}})
+    replay_cfg = replace(cfg, objects=tuple(objects), frames=len(jug_traj))
+    replay = build_scene(replay_cfg, spacing, params.rest_separation)
+    gt_traj = simulate(replay, params)
+    gt_fill = np.array([fill_fn(x) for x in gt_traj[HISTORY:]])
+    report = {
+        "target": target,
+        "fill_model": float(result.fill_model[-1]),
+        "fill_ground_truth": float(gt_fill[-1]),
+        "stage_switch_frame": result.stage_switch,
+        "frames": frames,
+        "checkpoint": str(checkpoint),
+        "predict_outflow": (settings or MPCSettings()).predict_outflow,
+    }
+    np.savez(out / "controls.npz", jug_poses=result.jug_poses, angles=result.angles, fill_model=result.fill_model,
+             fill_ground_truth=gt_fill)
+    (out / "scene.json").write_text(json.dumps(to_dict(replay_cfg)))
+    plot_curves(out / "fill.png", {"learned model": result.fill_model, "ground truth replay": gt_fill},
+                xlabel="frame", ylabel="fill level (fraction of the cup)", title=f"MPC pour, target {target:.2f}")
+    if video:
+        from fluidmanip.viz.render import RenderObject, render_video
+
+        objs = [RenderObject(o.name, o.vertices, o.faces, replay.poses[HISTORY:, k], is_floor=o.plane)
+                for k, o in enumerate(replay.objects)]
+        render_video(out / "pour.mp4", [("ground truth replay", gt_traj[HISTORY:]), ("learned plan", result.positions)], objs,
+                     stride=2)
+    tmp = out / "report.json.tmp"
+    tmp.write_text(json.dumps(report, indent=1))
+    os.replace(tmp, out / "report.json")
+    return report
