@@ -115,9 +115,8 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
 def _same_settings(path: Path, meta: dict) -> None:
     with E.EpisodeFile(path) as ef:
         have = ef.meta
-    want_gen = {k: v for k, v in meta["generator"].items()}
-    have_gen = have.get("generator", {})
-    if have_gen != json.loads(json.dumps(want_gen)) or have.get("solver") != json.loads(json.dumps(meta["solver"])):
+    # Compare through JSON, the form in which the file stores them.
+    if have.get("generator") != json.loads(json.dumps(meta["generator"])) or have.get("solver") != json.loads(json.dumps(meta["solver"])):
         raise DataError(f"{path} was generated with other settings (scene, seed, frames or solver); "
                         "use another --out or delete it")
 

@@ -16,8 +16,7 @@ import numpy as np
 
 from fluidmanip.evaluation.metrics import chamfer_curve, leak_fraction, position_mse
 from fluidmanip.geometry.query import BodyMesh
-
-HISTORY = 5  # frames 0..H are ground truth in every rollout
+from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
 
 
 def _str(x) -> str:
