@@ -46,10 +46,11 @@ def model_from_checkpoint(ckpt: dict, device: str | torch.device = "cpu"):
     return model.to(device).eval()
 
 
-def simulator_from_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[LearnedSimulator, dict]:
+def simulator_from_checkpoint(path: str | Path, device: str | torch.device = "cpu", **overrides) -> tuple[LearnedSimulator, dict]:
+    """The learned simulator of a checkpoint; ``overrides`` replace graph settings (e.g. ``crossing_offset``)."""
     ckpt = load(path)
     model = model_from_checkpoint(ckpt, device)
-    return LearnedSimulator(model, GraphSettings(**ckpt["graph"]), device), ckpt
+    return LearnedSimulator(model, GraphSettings(**{**ckpt["graph"], **overrides}), device), ckpt
 
 
 def graph_dict(settings: GraphSettings) -> dict:

@@ -120,10 +120,11 @@ def cmd_train(args) -> int:
 
 
 def cmd_rollout(args) -> int:
+    from fluidmanip.checkpoint import load, simulator_from_checkpoint
     from fluidmanip.rollout import rollout_file
-    from fluidmanip.checkpoint import simulator_from_checkpoint
 
-    sim, ckpt = simulator_from_checkpoint(args.checkpoint, args.device)
+    overrides = {"crossing_offset": 0.5 * float(load(args.checkpoint).get("spacing", 0.006))} if args.project_crossings else {}
+    sim, ckpt = simulator_from_checkpoint(args.checkpoint, args.device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
                        episodes=args.episodes, frames=args.frames, progress=not args.quiet)
     print(out)
@@ -263,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
     ro.add_argument("--frames", type=int, default=None, help="limit the rollout length")
     ro.add_argument("--device", default="cpu")
+    ro.add_argument("--project-crossings", action="store_true",
+                    help="undo particles' crossings of object surfaces after every step (against tunnelling)")
     ro.add_argument("--quiet", action="store_true")
     ro.set_defaults(func=cmd_rollout)
 

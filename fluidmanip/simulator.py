@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from fluidmanip.graph.build import HISTORY, SceneMeshes, batch_graphs, build_graph
+from fluidmanip.graph.build import HISTORY, SceneMeshes, build_graph
 from fluidmanip.integrator import next_position
 from fluidmanip.scenes.scene import Scene
 from fluidmanip.state import State
@@ -30,6 +30,7 @@ class GraphSettings:
     kind: str = "ours"  # "ours" (fluidmanip.graph.build) or "baseline" (fluidmanip.graph.baseline)
     mesh_edges: bool = False  # baselines: mesh-connectivity edges (MGN*)
     oversample: float = 1.0  # baselines: vertex-count factor of the oversampled object meshes
+    crossing_offset: float = 0.0  # > 0: after each step, undo surface crossings, placing particles this far (m) in front
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -48,6 +49,20 @@ def prepare_meshes(settings: GraphSettings, meshes: SceneMeshes) -> SceneMeshes:
 
         return oversampled_meshes(meshes, settings.oversample)
     return meshes
+
+
+def advance(model: torch.nn.Module, settings: GraphSettings, meshes: SceneMeshes, history: torch.Tensor,
+            pose_history: torch.Tensor, controls: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """One learned step on tensors: ``history`` ``[H + 1, N, 3]`` and ``pose_history`` ``[H, Q, 7]`` shifted by one
+    frame, with ``controls`` ``[Q, 7]`` (the poses at the new frame) appended. Differentiable."""
+    poses = torch.cat([pose_history, controls[None]], 0)
+    a = model.target.inverse(model(make_graph(settings, history, poses, meshes)))
+    x_next = next_position(history[-1], history[-2], a)
+    if settings.crossing_offset > 0:
+        from fluidmanip.projection import project_crossings
+
+        x_next, _ = project_crossings(history[-1], x_next, pose_history[-1], controls, meshes, settings.crossing_offset)
+    return torch.cat([history[1:], x_next[None]], 0), torch.cat([pose_history[1:], controls[None]], 0)
 
 
 class LearnedSimulator:
@@ -86,24 +101,10 @@ class LearnedSimulator:
         poses = torch.as_tensor(poses, dtype=self.dtype, device=self.device)
         return State(positions[-1], positions[-1] - positions[-2], poses[-1], frame, positions, poses)
 
-    def acceleration(self, states: list[State], controls: list[torch.Tensor], meshes: list[SceneMeshes]) -> list[torch.Tensor]:
-        """Accelerations ``[N_i, 3]`` (m / frame^2) for several scenes at once (one disjoint graph)."""
-        graphs = []
-        for s, c, m in zip(states, controls, meshes):
-            poses = torch.cat([s.pose_history, torch.as_tensor(c, dtype=s.pose_history.dtype, device=self.device)[None]], 0)
-            graphs.append(make_graph(self.settings, s.history, poses, m))
-        g = batch_graphs(graphs)
-        a = self.model.target.inverse(self.model(g))
-        return list(torch.split(a, g.sizes["liquid"]))
-
     def step(self, state: State, controls) -> State:
         """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
         controls = torch.as_tensor(controls, dtype=self.dtype, device=self.device)
         if controls.shape != state.pose_history.shape[1:]:
             raise ValueError(f"controls must have shape {tuple(state.pose_history.shape[1:])}, got {tuple(controls.shape)}")
-        (a,) = self.acceleration([state], [controls], [self.meshes])
-        hist = state.history
-        x_next = next_position(hist[-1], hist[-2], a)
-        history = torch.cat([hist[1:], x_next[None]], 0)
-        poses = torch.cat([state.pose_history[1:], controls[None]], 0)
-        return State(x_next, x_next - hist[-1], controls, state.frame + 1, history, poses)
+        history, poses = advance(self.model, self.settings, self.meshes, state.history, state.pose_history, controls)
+        return State(history[-1], history[-1] - history[-2], controls, state.frame + 1, history, poses)

@@ -25,8 +25,7 @@ import torch
 from torch.utils.checkpoint import checkpoint
 
 from fluidmanip.geometry import torch_pose as TP
-from fluidmanip.integrator import next_position
-from fluidmanip.simulator import LearnedSimulator, make_graph
+from fluidmanip.simulator import LearnedSimulator, advance
 
 
 @dataclass(frozen=True)
@@ -74,11 +73,7 @@ def integrate_angles(alpha: torch.Tensor, theta0: torch.Tensor, omega0: torch.Te
 
 
 def _step(sim: LearnedSimulator, meshes, hist, pose_hist, control):
-    poses = torch.cat([pose_hist, control[None]], 0)
-    g = make_graph(sim.settings, hist, poses, meshes)
-    a = sim.model.target.inverse(sim.model(g))
-    x_next = next_position(hist[-1], hist[-2], a)
-    return torch.cat([hist[1:], x_next[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
+    return advance(sim.model, sim.settings, meshes, hist, pose_hist, control)
 
 
 def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Tensor, others: torch.Tensor, pose0: torch.Tensor,

@@ -303,3 +303,50 @@ def ray_distances(body: BodyMesh, starts: np.ndarray, dirs: np.ndarray, max_t: f
     t = o.numpy().astype(np.float64)
     t[t < 0.0] = np.inf
     return t
+
+
+@wp.kernel
+def _crossing_kernel(
+    mesh: wp.uint64,
+    xf0: wp.transform,
+    xf1: wp.transform,
+    x0: wp.array(dtype=wp.vec3),
+    x1: wp.array(dtype=wp.vec3),
+    out_face: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    p0 = to_body(xf0, x0[i])
+    p1 = to_body(xf1, x1[i])
+    d = p1 - p0
+    length = wp.length(d)
+    face = int(-1)
+    if length > 1.0e-12:
+        ray = wp.mesh_query_ray(mesh, p0, d / length, length)
+        if ray.result and ray.sign > 0.0:
+            face = ray.face
+    out_face[i] = face
+
+
+def crossing_faces(body: BodyMesh, pose0, pose1, x0, x1):
+    """For torch points moving from ``x0`` (body at ``pose0``) to ``x1`` (body at ``pose1``), world ``[N, 3]``:
+    the face ``[N]`` (int64, ``-1`` if none) whose front the body-relative path ``x0 -> x1`` crosses first.
+
+    This is the continuous collision check of the ground truth, for a learned step: a particle that
+    a fast wall jumped over in one frame crosses that wall's front face in the body frame.
+    """
+    import torch
+
+    n = x0.shape[0]
+    device = x0.device
+    out = torch.full((n,), -1, dtype=torch.int32, device=device)
+    if hasattr(pose0, "detach"):
+        pose0 = pose0.detach().cpu().double().numpy()
+    if hasattr(pose1, "detach"):
+        pose1 = pose1.detach().cpu().double().numpy()
+    if n:
+        a = x0.detach().to(torch.float32).contiguous()
+        b = x1.detach().to(torch.float32).contiguous()
+        wp.launch(_crossing_kernel, dim=n, inputs=[body.id, pose_to_transform(pose0), pose_to_transform(pose1),
+                                                  wp.from_torch(a, dtype=wp.vec3), wp.from_torch(b, dtype=wp.vec3)],
+                  outputs=[wp.from_torch(out)], device=body.device)
+    return out.long()

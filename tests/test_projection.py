@@ -1,0 +1,37 @@
+"""The crossing projection stops a fast wall from jumping over particles in a learned step."""
+
+import numpy as np
+import torch
+import trimesh
+
+from fluidmanip.geometry import pose as P
+from fluidmanip.graph.build import SceneMeshes
+from fluidmanip.projection import project_crossings
+
+
+def test_fast_wall_does_not_jump_over_particles():
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [True], dtype=torch.float64)
+    rng = np.random.default_rng(0)
+    x = torch.tensor(rng.uniform([0.0, -0.05, -0.05], [0.02, 0.05, 0.05], (100, 3)))
+    pose0 = torch.tensor(P.make_pose([-0.01, 0, 0]))[None]
+    pose1 = torch.tensor(P.make_pose([0.04, 0, 0]))[None]  # 5 cm in one frame, across every particle
+    fixed, n = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003)
+    assert n == 100
+    np.testing.assert_allclose(fixed[:, 0].numpy(), 0.04 + 0.002 + 0.003, atol=1e-9)  # in front of the wall's +x face
+    np.testing.assert_allclose(fixed[:, 1:].numpy(), x[:, 1:].numpy(), atol=1e-9)
+    # A wall that does not reach the particles changes nothing.
+    near = torch.tensor(P.make_pose([-0.005, 0, 0]))[None]
+    same, n = project_crossings(x, x.clone(), pose0, near, meshes, 0.003)
+    assert n == 0 and torch.equal(same, x)
+
+
+def test_projection_is_differentiable_in_the_pose():
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [True], dtype=torch.float64)
+    x = torch.tensor([[0.01, 0.0, 0.0]], dtype=torch.float64)
+    pose0 = torch.tensor(P.make_pose([-0.01, 0, 0]))[None]
+    pose1 = torch.tensor(P.make_pose([0.04, 0, 0]))[None].requires_grad_(True)
+    fixed, _ = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003)
+    (g,) = torch.autograd.grad(fixed[0, 0], pose1)
+    np.testing.assert_allclose(g[0, :3].numpy(), [1.0, 0.0, 0.0], atol=1e-9)
