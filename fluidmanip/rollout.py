@@ -105,19 +105,4 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
 
 def open_rollouts(path: str | Path) -> h5py.File:
     """Open a rollout file (clear errors for other files)."""
-    from fluidmanip.errors import DataError
-
-    path = Path(path)
-    if not path.exists():
-        raise DataError(f"{path} does not exist")
-    try:
-        f = h5py.File(path, "r")
-    except OSError:
-        raise DataError(f"{path} is not a readable HDF5 file") from None
-    fmt = f.attrs.get("format", "")
-    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
-    if fmt != ROLLOUT_FORMAT:
-        f.close()
-        raise DataError(f"{path} is not a rollout file (format {fmt!r}); make one with `fluidmanip rollout`")
-    return f
-
+    return E.open_file(path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")

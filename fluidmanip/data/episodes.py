@@ -120,18 +120,18 @@ def _str(x) -> str:
     return x.decode() if isinstance(x, bytes) else str(x)
 
 
-def open_file(path: str | Path) -> h5py.File:
-    """Open a fluidmanip episode file for reading; a missing, corrupt or foreign file raises DataError."""
+def open_file(path: str | Path, fmt: str = FORMAT, kind: str = "episode", make: str = "fluidmanip generate") -> h5py.File:
+    """Open a fluidmanip file of format ``fmt`` for reading; a missing, corrupt or foreign file raises DataError."""
     path = Path(path)
     if not path.exists():
         raise DataError(f"{path} does not exist")
     try:
         f = h5py.File(path, "r")
     except OSError:
-        raise DataError(f"{path} is not a readable HDF5 file (corrupt or truncated?); regenerate it with `fluidmanip generate`") from None
-    if _str(f.attrs.get("format", "")) != FORMAT:
+        raise DataError(f"{path} is not a readable HDF5 file (corrupt or truncated?); make it again with `{make}`") from None
+    if _str(f.attrs.get("format", "")) != fmt:
         f.close()
-        raise DataError(f"{path} is an HDF5 file but not a fluidmanip episode file (no format={FORMAT!r} attribute)")
+        raise DataError(f"{path} is not a fluidmanip {kind} file (no format={fmt!r} attribute); make one with `{make}`")
     version = int(f.attrs.get("format_version", -1))
     if version > FORMAT_VERSION:
         f.close()
