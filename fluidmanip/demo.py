@@ -47,6 +47,8 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     if not checkpoint.is_file():
         raise DataError(f"the demo model {checkpoint} is missing; reinstall fluidmanip or pass --checkpoint")
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("pour.h5", "rollout.h5"):  # a previous demo may have used other settings
+        (out / stale).unlink(missing_ok=True)
     scene_file = out / "pour.yaml"
     scene_file.write_text(yaml.safe_dump(to_dict(held_out_pour(seed, frames)), sort_keys=False))
     t0 = time.perf_counter()
