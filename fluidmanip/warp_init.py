@@ -19,7 +19,8 @@ def init() -> None:
     global _done
     if _done:
         return
-    wp.config.quiet = True
+    wp.config.quiet = True  # older Warp releases
+    wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load lines
     try:
         sys.stderr.flush()
         saved = os.dup(2)
