@@ -135,3 +135,10 @@ def scene_config_from_dict(data: dict) -> SceneConfig:
 
 def load_scene_config(path: str | Path) -> SceneConfig:
     return load_yaml(SceneConfig, path)
+
+
+def solo_configs(cfg: SceneConfig) -> list[SceneConfig]:
+    """One scene per liquid fill, all objects kept: each source's liquid simulated alone (the paper's Figure 1(b))."""
+    from dataclasses import replace
+
+    return [replace(cfg, name=f"{cfg.name}_{fill.container or 'box'}_alone", liquid=(fill,)) for fill in cfg.liquid]

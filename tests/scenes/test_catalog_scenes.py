@@ -43,3 +43,14 @@ def test_full_pour_has_no_leaks_and_conserves_particles():
     # The liquid left the jug: it poured (the test would be empty if it stayed inside).
     jug = scene.index("jug")
     assert np.median(traj[-1, :, 2]) < np.median(traj[0, :, 2]) - 0.03
+
+
+def test_two_jugs_split_into_solo_scenes():
+    from fluidmanip.scenes.config import solo_configs
+
+    cfg = generate_config("two_jugs", 0, 0)
+    both = build_scene(cfg, 0.006, 0.003)
+    solos = [build_scene(c, 0.006, 0.003) for c in solo_configs(cfg)]
+    assert [len(s.particles) for s in solos] == [1000, 1000]
+    np.testing.assert_array_equal(np.concatenate([s.particles for s in solos]), both.particles)
+    np.testing.assert_array_equal(solos[0].poses, both.poses)
