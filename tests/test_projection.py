@@ -35,3 +35,16 @@ def test_projection_is_differentiable_in_the_pose():
     fixed, _ = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003)
     (g,) = torch.autograd.grad(fixed[0, 0], pose1)
     np.testing.assert_allclose(g[0, :3].numpy(), [1.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_crossing_fraction_counts_tunnelling():
+    from fluidmanip.evaluation.metrics import crossing_fraction
+    from fluidmanip.geometry.query import BodyMesh
+
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    body = BodyMesh.from_trimesh(wall)
+    x = np.random.default_rng(0).uniform([0.0, -0.05, -0.05], [0.02, 0.05, 0.05], (50, 3))
+    poses = np.stack([P.make_pose([-0.01, 0, 0]), P.make_pose([0.04, 0, 0]), P.make_pose([0.045, 0, 0])])[:, None]
+    still = np.stack([x, x, x])
+    np.testing.assert_allclose(crossing_fraction(still, poses, [body]), [1.0, 0.0])
+    assert crossing_fraction(still, poses, [None]).sum() == 0

@@ -2,8 +2,9 @@
 
 Per episode: the mean Chamfer distance over the predicted frames (frames H+1 .. T-1; the first
 H + 1 frames are copied from the ground truth), the step-wise Chamfer curve, the position MSE, and
-the fraction of particles inside a solid wall (leaks) at the last frame, for the prediction and
-for the ground truth. Distances are reported in millimetres.
+the fraction of particles inside a solid wall (leaks) at the last frame, and the mean fraction
+of particles per step whose path relative to an object crosses its surface (tunnelling), for the
+prediction and for the ground truth. Distances are reported in millimetres.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation.metrics import chamfer_curve, leak_fraction, position_mse
+from fluidmanip.evaluation.metrics import chamfer_curve, crossing_fraction, leak_fraction, position_mse
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
 
@@ -52,6 +53,9 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
                 last = slice(len(true) - 1, len(true))
                 row["leak_fraction_predicted"] = float(leak_fraction(pred[last], poses[last], bodies, planes)[0])
                 row["leak_fraction_ground_truth"] = float(leak_fraction(true[last], poses[last], bodies, planes)[0])
+                # Tunnelling: particles per step whose body-relative path crosses a surface (mean over steps).
+                row["crossings_per_step_predicted"] = float(crossing_fraction(pred[HISTORY:], poses[HISTORY:], bodies).mean())
+                row["crossings_per_step_ground_truth"] = float(crossing_fraction(true[HISTORY:], poses[HISTORY:], bodies).mean())
             rows.append(row)
     scores = np.array([r["chamfer_mm"] for r in rows])
     return {
@@ -65,12 +69,15 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
 
 
 def markdown(result: dict) -> str:
-    lines = ["| episode | scene | N | Chamfer (mm) | RMSE (mm) | leaks pred | leaks GT | ms/step |", "|---|---|---|---|---|---|---|---|"]
+    nan = float("nan")
+    lines = ["| episode | scene | N | Chamfer (mm) | RMSE (mm) | leaks pred | leaks GT | crossings/step pred | crossings/step GT | ms/step |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["episodes"]:
         lines.append(f"| {r['episode']} | {r['scene']} | {r['particles']} | {r['chamfer_mm']:.2f} | {r['position_rmse_mm']:.2f} | "
-                     f"{r.get('leak_fraction_predicted', float('nan')):.3f} | {r.get('leak_fraction_ground_truth', float('nan')):.3f} | "
+                     f"{r.get('leak_fraction_predicted', nan):.3f} | {r.get('leak_fraction_ground_truth', nan):.3f} | "
+                     f"{r.get('crossings_per_step_predicted', nan):.4f} | {r.get('crossings_per_step_ground_truth', nan):.4f} | "
                      f"{r['ms_per_step']:.1f} |")
-    lines.append(f"| **mean ± std** | | | **{result['chamfer_mm_mean']:.2f} ± {result['chamfer_mm_std']:.2f}** | | | | "
+    lines.append(f"| **mean ± std** | | | **{result['chamfer_mm_mean']:.2f} ± {result['chamfer_mm_std']:.2f}** | | | | | | "
                  f"{result['ms_per_step_mean']:.1f} |")
     return "\n".join(lines) + "\n"
 

@@ -50,3 +50,24 @@ def leak_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list, planes
                 inside |= closest_points(body, poses[t, k], x, max_dist=0.05).signed_distance < 0.0
         out[t] = inside.mean()
     return out
+
+
+def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
+    """Per step ``[T - 1]``: the fraction of particles whose path relative to some object (old position in the
+    old body frame to new position in the new one) crosses that object's surface: tunnelling through walls.
+
+    ``bodies[k]`` is a :class:`fluidmanip.geometry.query.BodyMesh`, or ``None`` to skip object k (floor planes).
+    """
+    import torch
+
+    from fluidmanip.geometry.query import crossing_faces
+
+    out = np.zeros(max(len(positions) - 1, 0))
+    for t in range(len(positions) - 1):
+        crossed = np.zeros(positions.shape[1], dtype=bool)
+        x0, x1 = torch.as_tensor(positions[t]), torch.as_tensor(positions[t + 1])
+        for k, body in enumerate(bodies):
+            if body is not None:
+                crossed |= crossing_faces(body, poses[t, k], poses[t + 1, k], x0, x1).numpy() >= 0
+        out[t] = crossed.mean()
+    return out
