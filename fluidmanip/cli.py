@@ -208,6 +208,29 @@ def cmd_control_pour(args) -> int:
     return 0
 
 
+def _named_checkpoints(text: str) -> dict[str, Path]:
+    out = {}
+    for item in text.split(","):
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise FluidmanipError(f"--checkpoints takes name=path pairs separated by commas, got {item!r}")
+        out[name] = Path(path)
+    return out
+
+
+def cmd_experiment(args) -> int:
+    from fluidmanip.evaluation import experiments as X
+
+    ckpts = _named_checkpoints(args.checkpoints)
+    if args.which == "cement-mixer":
+        result = X.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames)
+        print(json.dumps({k: v["mean_rad_s"] for k, v in result.items()}, indent=1))
+    else:
+        result = X.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
+        print(json.dumps(result, indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -316,6 +339,15 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
     cp.add_argument("--no-video", action="store_true")
     cp.set_defaults(func=cmd_control_pour)
+
+    x = sub.add_parser("experiment", help="the paper's failure cases, measured (cement mixer, tunnelling)")
+    x.add_argument("which", choices=["cement-mixer", "tunnelling"])
+    x.add_argument("--checkpoints", required=True, help="name=path pairs, e.g. paper=runs/full/checkpoint.pt,ours=runs/sv/checkpoint.pt")
+    x.add_argument("--out", type=Path, default=Path("results/experiments"))
+    x.add_argument("--episodes", type=int, default=2)
+    x.add_argument("--frames", type=int, default=None)
+    x.add_argument("--speeds", type=float, nargs="*", default=[1.0, 2.0, 4.0, 8.0], help="tilt speeds, multiples of training")
+    x.set_defaults(func=cmd_experiment)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")

@@ -1,0 +1,124 @@
+"""The paper's two failure cases as measurements: the cement mixer and fast rotation (tunnelling).
+
+* ``cement_mixer``: liquid in a closed drum spinning about its horizontal axis. The liquid's angular
+  velocity about the drum axis over time, in the ground truth and in each model's rollout (the
+  paper's features cannot see tangential surface motion; ``surface_velocity`` models can).
+* ``tunnelling``: the Vase jug tilted at multiples of the training speed; per speed, the fraction of
+  particles per step that cross a wall and the fraction inside walls at the end, for the ground
+  truth and for each model with and without the crossing projection.
+
+Both write JSON and a PNG; every stage reads and writes files (episodes, rollouts).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from fluidmanip.config import to_dict
+from fluidmanip.geometry import pose as P
+
+
+def _s(x) -> str:
+    return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, projected: bool | None = None,
+              frames: int | None = None) -> dict[str, Path]:
+    from fluidmanip.checkpoint import load, simulator_from_checkpoint
+    from fluidmanip.rollout import rollout_file
+
+    paths = {}
+    for name, ckpt in checkpoints.items():
+        over = {}
+        if projected is not None:
+            over["crossing_offset"] = 0.5 * float(load(ckpt).get("spacing", 0.006)) if projected else 0.0
+        sim, _ = simulator_from_checkpoint(ckpt, **over)
+        label = name if projected is None else f"{name}{' + projection' if projected else ''}"
+        paths[label] = rollout_file(sim, data, out / f"{tag}-{label.replace(' + ', '_')}.h5", checkpoint=str(ckpt), model_name=label,
+                                    frames=frames, progress=False)
+    return paths
+
+
+def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, seed: int = 2, frames: int | None = None) -> dict:
+    import h5py
+
+    from fluidmanip.data.generate import generate
+    from fluidmanip.evaluation.rotation import angular_velocity_curve
+    from fluidmanip.viz.render import plot_curves
+
+    out.mkdir(parents=True, exist_ok=True)
+    data = out / "cement_mixer.h5"
+    generate("cement_mixer", episodes, seed, data, frames=frames, progress=False)
+    rolls = _rollouts(checkpoints, data, out, "cement")
+    curves: dict[str, list] = {}
+    for label, path in {"ground truth": None, **rolls}.items():
+        with h5py.File(path or data, "r") as f:
+            for name in sorted(f["episodes"]):
+                g = f["episodes"][name]
+                pos = g["predicted"][()] if path else g["positions"][()]
+                drum = [i for i, m in enumerate(g.attrs["object_names"]) if _s(m) == "drum"][0]
+                poses = g["poses"][()][:, drum]
+                v = f["meshes"][_s(g.attrs["object_meshes"][drum])]["vertices"][()]
+                center = P.apply(poses, np.broadcast_to(0.5 * (v.min(0) + v.max(0)), (len(poses), 3)))
+                axes = P.quat_rotate(poses[:, 3:], np.broadcast_to([0.0, 0.0, 1.0], (len(poses), 3)))
+                curves.setdefault(label, []).append(angular_velocity_curve(pos, center, axes, dt=1.0 / 60.0))
+                # The drum's own rate, for reference (same measure applied to its vertices).
+                if label == "ground truth":
+                    verts = np.stack([P.apply(p, v) for p in poses])
+                    curves.setdefault("drum", []).append(angular_velocity_curve(verts, center, axes, dt=1.0 / 60.0))
+    mean = {k: np.mean(np.stack(c), 0) for k, c in curves.items()}
+    plot_curves(out / "cement_mixer_angular_velocity.png", mean, xlabel="frame", ylabel="angular velocity about the drum axis (rad/s)",
+                title="cement mixer: liquid rotation")
+    result = {k: {"mean_rad_s": float(np.mean(v[60:])) if len(v) > 60 else float(np.mean(v)), "curve": v.tolist()}
+              for k, v in mean.items()}
+    (out / "cement_mixer.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8.0), episodes: int = 2, seed: int = 2,
+               frames: int | None = 200) -> dict:
+    from fluidmanip.data.generate import generate
+    from fluidmanip.evaluation.evaluate import evaluate_file
+    from fluidmanip.scenes.catalog import generate_config
+    from fluidmanip.viz.render import plot_curves
+
+    out.mkdir(parents=True, exist_ok=True)
+    table: dict[str, dict[float, dict]] = {}
+    for speed in speeds:
+        # The training pour (rotation family, pouring into the cup) with every tilt rate scaled by `speed`.
+        scene_dir = out / f"speed{speed:g}"
+        scene_dir.mkdir(exist_ok=True)
+        for i in range(episodes):
+            k = next(j for j in range(i * 10, i * 10 + 50) if generate_config("rotation", seed, j).info["pour"])
+            cfg = generate_config("rotation", seed, k)
+            jug = cfg.objects[-1]
+            motion = dict(jug.motion)
+            motion["angular"] = [[int(round(f / speed)), [speed * w for w in vec]] for f, vec in motion["angular"]]
+            objs = (*cfg.objects[:-1], replace(jug, motion=motion))
+            cfg = replace(cfg, objects=objs, frames=frames or cfg.frames)
+            (scene_dir / f"episode{i}.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+            generate(str(scene_dir / f"episode{i}.yaml"), 1, seed, scene_dir / f"episode{i}.h5", progress=False)
+        for i in range(episodes):
+            data = scene_dir / f"episode{i}.h5"
+            for projected in (False, True):
+                for label, path in _rollouts(checkpoints, data, scene_dir, f"ep{i}", projected, frames).items():
+                    r = evaluate_file(path)["episodes"][0]
+                    for who, key in ((label, "predicted"), ("ground truth", "ground_truth")):
+                        cell = table.setdefault(who, {}).setdefault(speed, {"crossings": [], "leaks": []})
+                        if who == "ground truth" and (projected or label != list(checkpoints)[0]):
+                            continue
+                        cell["crossings"].append(r[f"crossings_per_step_{key}"])
+                        cell["leaks"].append(r[f"leak_fraction_{key}"])
+    summary = {who: {str(s): {k: float(np.mean(v)) for k, v in cell.items()} for s, cell in rows.items()} for who, rows in table.items()}
+    (out / "tunnelling.json").write_text(json.dumps(summary, indent=1))
+    speeds_arr = np.array(speeds, dtype=float)
+    plot_curves(out / "tunnelling_crossings.png",
+                {who: np.array([summary[who][str(s)]["crossings"] for s in speeds]) for who in summary},
+                x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles crossing a wall per step (fraction)",
+                title="tunnelling against rotation speed")
+    return summary

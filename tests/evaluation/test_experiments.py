@@ -1,0 +1,22 @@
+"""Smoke runs of the failure-case experiments with a tiny model and short episodes."""
+
+import json
+
+from fluidmanip import cli
+from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train import train
+
+
+def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
+    ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
+                           stats_samples=2, valid_every=0), progress=False).checkpoint
+    assert cli.main(["experiment", "cement-mixer", "--checkpoints", f"tiny={ck}", "--out", str(tmp_path / "cm"),
+                     "--episodes", "1", "--frames", "10"]) == 0
+    res = json.loads((tmp_path / "cm" / "cement_mixer.json").read_text())
+    assert set(res) == {"ground truth", "drum", "tiny"} and len(res["drum"]["curve"]) == 9
+    assert abs(res["drum"]["curve"][-1]) > 0.01  # the drum is spinning up
+    assert cli.main(["experiment", "tunnelling", "--checkpoints", f"tiny={ck}", "--out", str(tmp_path / "tn"),
+                     "--episodes", "1", "--frames", "10", "--speeds", "1", "4"]) == 0
+    res = json.loads((tmp_path / "tn" / "tunnelling.json").read_text())
+    assert set(res) == {"ground truth", "tiny", "tiny + projection"} and set(res["tiny"]) == {"1.0", "4.0"}
+    assert (tmp_path / "tn" / "tunnelling_crossings.png").exists()
