@@ -171,11 +171,29 @@ def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, epis
     return path
 
 
-def write_suite_report(summary: dict, rollouts: dict, out: Path) -> list[Path]:
+TABLE3_OBJECTS = ("vase", "beaker", "wine_bottle", "martini", "wine", "teapot")
+
+
+def table3(objects=TABLE3_OBJECTS, factor: float = 3.0) -> str:
+    """Markdown: vertices (mesh nodes) and mesh edges per object, for our models and the baselines'
+    oversampled meshes (the paper's Table 3)."""
+    from fluidmanip.geometry.catalog import get_mesh
+    from fluidmanip.geometry.oversample import mesh_edges, oversample
+
+    lines = ["| object | ours: nodes | ours: edges | baselines: nodes | baselines: edges |", "|---|---|---|---|---|"]
+    for name in objects:
+        m = get_mesh(name)
+        v, f = oversample(m.vertices, m.faces, factor)
+        lines.append(f"| {name} | {len(m.vertices)} | {len(mesh_edges(m.faces))} | {len(v)} | {len(mesh_edges(f))} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS) -> list[Path]:
     sets = list(dict.fromkeys(name for _, name in rollouts))
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for p, text in ((out / "table1.md", table1(summary, sets)), (out / "results.json", json.dumps(summary, indent=1))):
+    for p, text in ((out / "table1.md", table1(summary, sets)), (out / "results.json", json.dumps(summary, indent=1)),
+                    (out / "table3_graph_sizes.md", table3(objects))):
         tmp = p.with_name(p.name + ".tmp")
         tmp.write_text(text)
         os.replace(tmp, p)

@@ -27,6 +27,9 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     import fluidmanip.evaluation.suite as S
 
     monkeypatch.setitem(S.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
+    monkeypatch.setattr(S, "TABLE3_OBJECTS", ("martini",))
+    real_report = S.write_suite_report
+    monkeypatch.setattr(S, "write_suite_report", lambda summary, rollouts, out: real_report(summary, rollouts, out, ("martini",)))
     from fluidmanip import cli
 
     code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
@@ -38,3 +41,6 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert table.count("**") == 4  # one best cell per row
     assert (tmp_path / "res" / "figure9_chamfer_curves.png").stat().st_size > 5000
     assert (tmp_path / "res" / "snapshots_wine_beaker.png").exists()
+    t3 = (tmp_path / "res" / "table3_graph_sizes.md").read_text().splitlines()[-1].split("|")
+    ours, base = int(t3[2]), int(t3[4])
+    assert 2.0 <= base / ours <= 5.0
