@@ -2,7 +2,10 @@
 
 Every body keeps one :class:`BodyMesh`: a ``wp.Mesh`` built once from its body-frame vertices.
 Query points are transformed into the body frame with the body's current pose, so a moving
-body never needs a BVH refit. Results are returned in the world frame.
+body never needs a BVH refit. Posed queries (:func:`closest_points`, :func:`closest_faces`,
+:func:`crossing_faces`) return world-frame results; the grid helpers near the end of the module
+(:func:`unsigned_distances`, :func:`signed_distances`, :func:`ray_distances`) work on body-frame
+points of an unposed mesh.
 
 The Warp functions :func:`closest_signed` and :func:`to_body` are shared with the
 ground-truth solver's kernels and the learned simulator's graph building.
