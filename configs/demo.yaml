@@ -12,6 +12,8 @@ out: runs/demo
 model: full
 latent: 64
 processor_steps: 5
+# Trained before the radius study below; the default is now 1.8 spacings.
+r_liquid: 1.5
 mlp_layers: 2
 batch_size: 2
 steps: 12000

@@ -16,10 +16,10 @@ class TrainConfig:
     latent: int = 128  # latent width and MLP hidden width (paper: 128)
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
-    r_liquid: float = 1.5  # liquid-liquid radius in particle spacings (18 neighbours in the bulk lattice)
+    r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (~14 neighbours on average in settled pours; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
     surface_velocity: bool = False  # add the closest surface point's relative velocity to liquid-object edges
-    noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 at r_l = 0.12, i.e. 1.5 spacings)
+    noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0

@@ -95,7 +95,7 @@ def _train_resume_rollout_evaluate(tiny_dataset, tmp_path):
     ck_a, ck_b = C.load(a.checkpoint), C.load(b.checkpoint)
     for k in ck_a["model"]:
         assert torch.equal(ck_a["model"][k], ck_b["model"][k]), k
-    assert ck_a["config"]["latent"] == 16 and ck_a["graph"]["r_liquid"] == pytest.approx(0.009)
+    assert ck_a["config"]["latent"] == 16 and ck_a["graph"]["r_liquid"] == pytest.approx(1.8 * 0.006)
     assert (tmp_path / "a" / "config.yaml").exists() and any((tmp_path / "a" / "tensorboard").iterdir())
     # Rollout and evaluation from the command line.
     env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
