@@ -85,7 +85,7 @@ def test_benchmark_step_command(tmp_path):
 
 
 def test_radius_study_command(tiny_dataset, tmp_path):
-    r = cli("benchmark", "radii", tiny_dataset, "--out", tmp_path, "--episodes", "1")
+    cli("benchmark", "radii", tiny_dataset, "--out", tmp_path, "--episodes", "1")
     res = json.loads((tmp_path / "radii.json").read_text())
     n = res["mean_liquid_neighbours"]
     assert all(b >= a for a, b in zip(n, n[1:]))  # more neighbours at larger radii

@@ -16,7 +16,7 @@ from fluidmanip.scenes.config import ObjectConfig, SceneConfig, build_scene
 
 def pour_scene(seed: int, frames: int) -> tuple[SceneConfig, dict]:
     """Vase jug upright beside the Martini cup (the training layout), held still; and the task geometry."""
-    from fluidmanip.scenes.catalog import _pour_layout, count, dims, floor
+    from fluidmanip.scenes.catalog import _pour_layout, count, floor
     from fluidmanip.scenes.config import FillConfig
 
     rng = np.random.default_rng(seed)

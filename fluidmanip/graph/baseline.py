@@ -18,7 +18,6 @@ directions), for MGN* only. GNS treats ``ll``, ``lm``, ``ml`` as one edge set; M
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from fluidmanip.geometry import torch_pose as TP
@@ -60,7 +59,7 @@ def build_baseline_graph(positions: torch.Tensor, poses: torch.Tensor, meshes: S
         d = torch.stack([TP.apply_inverse(poses[-1, k], p)[:, 2] for k in floors], -1).min(-1).values
         return d.clamp(max=r_object)[:, None]
 
-    hist, types, owners, faces, offset = [], [], [], [], 0
+    hist, types, faces, offset = [], [], [], 0
     for k in objs:
         hist.append(TP.apply(poses[:, k:k + 1], meshes.vertices[k]))  # [H+1, K, 3]
         t = torch.zeros((meshes.vertices[k].shape[0], 3), dtype=dtype, device=device)

@@ -204,8 +204,6 @@ def fullbody(rng, spacing, frames=415):
 
 def _pot_bottom() -> float:
     """Height of the pot's inner bottom above its origin, measured from the mesh (ray down the axis)."""
-    import trimesh
-
     mesh = resolve_mesh("pot")
     _, _, _, top = dims("pot")
     hits, _, _ = mesh.ray.intersects_location([[0.0, 0.0, top + 0.01]], [[0.0, 0.0, -1.0]])

@@ -16,7 +16,7 @@ class TrainConfig:
     latent: int = 128  # latent width and MLP hidden width (paper: 128)
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
-    r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (~14 neighbours on average in settled pours; results/radii)
+    r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
     surface_velocity: bool = False  # add the closest surface point's relative velocity to liquid-object edges
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)

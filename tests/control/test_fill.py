@@ -1,5 +1,4 @@
 import numpy as np
-import trimesh
 
 from fluidmanip.control.fill import cavity_volume, fill_fraction, in_cup
 from fluidmanip.evaluation.rotation import angular_velocity_curve

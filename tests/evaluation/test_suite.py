@@ -1,10 +1,6 @@
 """The suite command end to end on two tiny models and short test sets."""
 
 import json
-import subprocess
-import sys
-
-import os
 
 from fluidmanip.evaluation.suite import table1
 from fluidmanip.training.config import TrainConfig

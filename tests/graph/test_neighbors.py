@@ -1,4 +1,3 @@
-import numpy as np
 import torch
 from scipy.spatial import cKDTree
 

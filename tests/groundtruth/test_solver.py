@@ -33,9 +33,8 @@ def test_lattice_block_has_zero_density_error():
     pts = lattice([0, 0, 0], [10 * s, 10 * s, 10 * s], s)
     scene = Scene("block", (), np.zeros((2, 0, 7)), pts.astype(np.float32), settle_frames=0)
     solver = PBFSolver(replace(params, boundary_density=False))
-    solver.init(scene)
     # One step from rest: interior particles of the exact lattice sit at the rest density.
-    state = solver.step(solver.init(scene), np.zeros((0, 7)))
+    solver.step(solver.init(scene), np.zeros((0, 7)))
     interior = np.all((pts > 3 * s - 1e-9) & (pts < 7 * s + 1e-9), axis=1)
     np.testing.assert_allclose(solver.densities()[interior], 1.0, atol=2e-3)
     assert d0 > 0 and rho0 > 0

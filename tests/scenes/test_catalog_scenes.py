@@ -41,7 +41,6 @@ def test_full_pour_has_no_leaks_and_conserves_particles():
     leaks = leak_fraction(traj[::3], scene.poses[::3], bodies, planes)
     assert leaks.max() == 0.0
     # The liquid left the jug: it poured (the test would be empty if it stayed inside).
-    jug = scene.index("jug")
     assert np.median(traj[-1, :, 2]) < np.median(traj[0, :, 2]) - 0.03
 
 

@@ -4,15 +4,12 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from fluidmanip.data.episodes import EpisodeFile
-from fluidmanip.evaluation.evaluate import evaluate_file, write_report
 from fluidmanip.integrator import acceleration, next_position
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.rollout import rollout
