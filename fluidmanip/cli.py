@@ -155,9 +155,11 @@ def _evaluate_suite(args) -> int:
         raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
     out = args.out or Path("results") / args.suite
     sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers)
-    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.frames)
+    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.frames, args.project_crossings)
+    if args.only_rollouts:
+        return 0
     summary = S.summarize(rollouts)
-    written = S.write_suite_report(summary, rollouts, out)
+    written = S.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
     print(S.table1(summary, list(sets)))
     for w in written:
         print(w)
@@ -222,6 +224,12 @@ def cmd_experiment(args) -> int:
     from fluidmanip.evaluation import experiments as X
 
     ckpts = _named_checkpoints(args.checkpoints)
+    if args.which == "two-jugs":
+        if len(ckpts) != 1:
+            raise FluidmanipError("two-jugs takes one checkpoint, e.g. --checkpoints full=fluidmanip/assets/demo_model.pt")
+        result = X.two_jugs(next(iter(ckpts.values())), args.out, frames=args.frames)
+        print(json.dumps(result, indent=1))
+        return 0
     if args.which == "cement-mixer":
         result = X.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames)
         print(json.dumps({k: v["mean_rad_s"] for k, v in result.items()}, indent=1))
@@ -305,6 +313,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--frames", type=int, default=None, help="frames per episode (default 415)")
     ev.add_argument("--workers", type=int, default=1)
     ev.add_argument("--device", default="cpu")
+    ev.add_argument("--videos", action="store_true", help="also write a ground truth | models mp4 of each snapshot set")
+    ev.add_argument("--project-crossings", action="store_true",
+                    help="suite rollouts with the crossing projection on for every model")
+    ev.add_argument("--only-rollouts", action="store_true",
+                    help="write the missing rollouts and stop (run several at once on disjoint --models, then report)")
     ev.set_defaults(func=cmd_evaluate)
 
     b = sub.add_parser("benchmark", help="timing benchmarks")
@@ -340,8 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--no-video", action="store_true")
     cp.set_defaults(func=cmd_control_pour)
 
-    x = sub.add_parser("experiment", help="the paper's failure cases, measured (cement mixer, tunnelling)")
-    x.add_argument("which", choices=["cement-mixer", "tunnelling"])
+    x = sub.add_parser("experiment", help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")
+    x.add_argument("which", choices=["cement-mixer", "tunnelling", "two-jugs"])
     x.add_argument("--checkpoints", required=True, help="name=path pairs, e.g. paper=runs/full/checkpoint.pt,ours=runs/sv/checkpoint.pt")
     x.add_argument("--out", type=Path, default=Path("results/experiments"))
     x.add_argument("--episodes", type=int, default=2)

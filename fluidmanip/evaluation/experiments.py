@@ -122,3 +122,50 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
                 x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles crossing a wall per step (fraction)",
                 title="tunnelling against rotation speed")
     return summary
+
+
+def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frames: int | None = None) -> dict:
+    """The paper's Figure 1(b): two jugs pouring at once, and each jug's liquid simulated alone.
+
+    The two-jug episode ``(seed, episode)`` and one scene per jug (the same objects and motions, only
+    that jug's liquid) are simulated in the ground truth and rolled out with ``checkpoint``. Writes a
+    snapshot grid (rows: together / jug A alone / jug B alone, ground truth and learned), a video of
+    the joint scene and a JSON with each rollout's Chamfer distance.
+    """
+    import h5py
+
+    from fluidmanip.data.generate import generate
+    from fluidmanip.evaluation.evaluate import evaluate_file
+    from fluidmanip.scenes.catalog import generate_config
+    from fluidmanip.scenes.config import solo_configs
+    from fluidmanip.viz.render import RenderObject, render_snapshots, render_video
+
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = generate_config("two_jugs", seed, episode)
+    if frames:
+        cfg = replace(cfg, frames=frames)
+    scenes = {"together": cfg}
+    for solo in solo_configs(cfg):
+        scenes[f"{solo.liquid[0].container} alone"] = solo
+    rows, objects, result = [], None, {}
+    for label, scene in scenes.items():
+        stem = label.replace(" ", "_")
+        (out / f"{stem}.yaml").write_text(yaml.safe_dump(to_dict(scene), sort_keys=False))
+        data = out / f"{stem}.h5"
+        generate(str(out / f"{stem}.yaml"), 1, seed, data, progress=False)
+        roll = _rollouts({"learned": Path(checkpoint)}, data, out, stem)["learned"]
+        r = evaluate_file(roll)["episodes"][0]
+        result[label] = {"chamfer_mm": r["chamfer_mm"], "particles": r.get("particles")}
+        with h5py.File(roll, "r") as f:
+            g = f["episodes"][sorted(f["episodes"])[0]]
+            rows.append((f"ground truth: {label}", g["positions"][()]))
+            rows.append((f"learned: {label}", g["predicted"][()]))
+            if objects is None:
+                objects = [RenderObject(name=_s(n), vertices=f["meshes"][_s(m)]["vertices"][()], faces=f["meshes"][_s(m)]["faces"][()],
+                                        poses=g["poses"][()][:, k], is_floor=bool(g.attrs["object_plane"][k]))
+                           for k, (n, m) in enumerate(zip(g.attrs["object_names"], g.attrs["object_meshes"]))]
+    t = len(rows[0][1])
+    render_snapshots(out / "two_jugs_solo.png", rows, objects, sorted({int(x) for x in np.linspace(5, t - 1, 5)}))
+    render_video(out / "two_jugs.mp4", rows[:2], objects, stride=2, progress=False, panel_size=(480, 360))
+    (out / "two_jugs.json").write_text(json.dumps(result, indent=1))
+    return result

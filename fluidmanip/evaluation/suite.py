@@ -29,8 +29,19 @@ SUITES = {
         "Martini-Bottle": "martini_bottle",
         "Teapot": "teapot",
     },
+    # Zero-shot manipulations (the paper's Section 4.4): models trained on the pour families only.
+    "novel": {
+        "Stirring": "stirring",
+        "Scooping": "scooping",
+        "Two-Jugs": "two_jugs",
+        "Teapot": "teapot",
+    },
 }
-SNAPSHOT_SETS = ("Wine-Beaker", "Martini-Bottle")
+# Sets whose first episode is drawn as a snapshot grid (and, with --videos, a video) of all models.
+SNAPSHOT_SETS = {
+    "paper": ("Wine-Beaker", "Martini-Bottle"),
+    "novel": ("Stirring", "Scooping", "Two-Jugs", "Teapot"),
+}
 
 
 def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int | None, workers: int = 1) -> dict[str, Path]:
@@ -48,9 +59,13 @@ def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int 
 
 
 def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
-                 frames: int | None = None) -> dict[tuple[str, str], Path]:
-    """Roll every model out on every set; an existing rollout file is kept."""
-    from fluidmanip.checkpoint import simulator_from_checkpoint
+                 frames: int | None = None, project_crossings: bool = False) -> dict[tuple[str, str], Path]:
+    """Roll every model out on every set; an existing rollout file is kept.
+
+    ``project_crossings`` turns the crossing projection on for every model (offset half a particle
+    spacing), so that all models are compared under the same post-step correction.
+    """
+    from fluidmanip.checkpoint import load, simulator_from_checkpoint
     from fluidmanip.rollout import rollout_file
 
     paths = {}
@@ -60,7 +75,8 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
             path = out / "rollouts" / f"{model}-{name}.h5"
             if not path.exists():
                 if sim is None:
-                    sim, _ = simulator_from_checkpoint(ckpt, device)
+                    over = {"crossing_offset": 0.5 * float(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
+                    sim, _ = simulator_from_checkpoint(ckpt, device, **over)
                 rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames)
             paths[(model, name)] = path
     return paths
@@ -142,11 +158,11 @@ def figure9(summary: dict, sets: list[str], path: Path) -> Path:
     return path
 
 
-def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0) -> Path | None:
-    """Ground truth and every model's rollout of one episode of set ``name``, side by side over time."""
+def _panels(rollouts: dict[tuple[str, str], Path], name: str, episode: int):
+    """``(panels, objects)`` of one episode of set ``name``: ground truth first, then every model."""
     import h5py
 
-    from fluidmanip.viz.render import RenderObject, render_snapshots
+    from fluidmanip.viz.render import RenderObject
 
     panels, objects = [], None
     for (model, set_name), rpath in rollouts.items():
@@ -164,10 +180,29 @@ def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, epis
                                                 faces=f["meshes"][mesh]["faces"][()], poses=g["poses"][()][:, k],
                                                 is_floor=bool(g.attrs["object_plane"][k])))
             panels.append((model, g["predicted"][()]))
+    return panels, objects
+
+
+def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0) -> Path | None:
+    """Ground truth and every model's rollout of one episode of set ``name``, side by side over time."""
+    from fluidmanip.viz.render import render_snapshots
+
+    panels, objects = _panels(rollouts, name, episode)
     if objects is None:
         return None
     frames = len(panels[0][1])
     render_snapshots(path, panels, objects, sorted({int(x) for x in np.linspace(HISTORY, frames - 1, 5)}))
+    return path
+
+
+def video(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0) -> Path | None:
+    """mp4 of one episode of set ``name``: ground truth | every model, side by side."""
+    from fluidmanip.viz.render import render_video
+
+    panels, objects = _panels(rollouts, name, episode)
+    if objects is None:
+        return None
+    render_video(path, panels, objects, stride=2, progress=False, panel_size=(480, 360))
     return path
 
 
@@ -188,7 +223,8 @@ def table3(objects=TABLE3_OBJECTS, factor: float = 3.0) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS) -> list[Path]:
+def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS, suite: str = "paper",
+                       videos: bool = False) -> list[Path]:
     sets = list(dict.fromkeys(name for _, name in rollouts))
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -199,9 +235,14 @@ def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_
         os.replace(tmp, p)
         written.append(p)
     written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
-    for name in SNAPSHOT_SETS:
+    for name in SNAPSHOT_SETS.get(suite, ()):
         if name in sets:
-            p = snapshots(rollouts, name, out / f"snapshots_{name.lower().replace('-', '_')}.png")
+            stem = name.lower().replace('-', '_')
+            p = snapshots(rollouts, name, out / f"snapshots_{stem}.png")
             if p:
                 written.append(p)
+            if videos:
+                p = video(rollouts, name, out / f"video_{stem}.mp4")
+                if p:
+                    written.append(p)
     return written

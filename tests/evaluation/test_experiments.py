@@ -20,3 +20,14 @@ def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
     res = json.loads((tmp_path / "tn" / "tunnelling.json").read_text())
     assert set(res) == {"ground truth", "tiny", "tiny + projection"} and set(res["tiny"]) == {"1.0", "4.0"}
     assert (tmp_path / "tn" / "tunnelling_crossings.png").exists()
+
+
+def test_two_jugs_alone_and_together(tiny_dataset, tmp_path):
+    ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
+                           stats_samples=2, valid_every=0), progress=False).checkpoint
+    assert cli.main(["experiment", "two-jugs", "--checkpoints", f"tiny={ck}", "--out", str(tmp_path / "tj"),
+                     "--frames", "10"]) == 0
+    res = json.loads((tmp_path / "tj" / "two_jugs.json").read_text())
+    assert set(res) == {"together", "jug_a alone", "jug_b alone"}
+    assert res["together"]["particles"] == res["jug_a alone"]["particles"] + res["jug_b alone"]["particles"]
+    assert (tmp_path / "tj" / "two_jugs_solo.png").stat().st_size > 5000 and (tmp_path / "tj" / "two_jugs.mp4").exists()

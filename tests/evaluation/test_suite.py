@@ -23,13 +23,20 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     import fluidmanip.evaluation.suite as S
 
     monkeypatch.setitem(S.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
+    monkeypatch.setitem(S.SNAPSHOT_SETS, "mini", ("Wine-Beaker",))
     monkeypatch.setattr(S, "TABLE3_OBJECTS", ("martini",))
     real_report = S.write_suite_report
-    monkeypatch.setattr(S, "write_suite_report", lambda summary, rollouts, out: real_report(summary, rollouts, out, ("martini",)))
+    monkeypatch.setattr(S, "write_suite_report",
+                        lambda summary, rollouts, out, **kw: real_report(summary, rollouts, out, ("martini",), **kw))
     from fluidmanip import cli
 
     code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
-                     "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res")])
+                     "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res"), "--only-rollouts"])
+    assert code == 0 and not (tmp_path / "res" / "results.json").exists()
+    assert len(list((tmp_path / "res" / "rollouts").glob("*.h5"))) == 4
+    code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
+                     "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res"),
+                     "--videos"])
     assert code == 0
     res = json.loads((tmp_path / "res" / "results.json").read_text())
     assert set(res) == {"full", "gns"} and set(res["full"]) == {"Rotation", "Wine-Beaker"}
@@ -37,6 +44,23 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert table.count("**") == 4  # one best cell per row
     assert (tmp_path / "res" / "figure9_chamfer_curves.png").stat().st_size > 5000
     assert (tmp_path / "res" / "snapshots_wine_beaker.png").exists()
+    assert (tmp_path / "res" / "video_wine_beaker.mp4").stat().st_size > 1000
     t3 = (tmp_path / "res" / "table3_graph_sizes.md").read_text().splitlines()[-1].split("|")
     ours, base = int(t3[2]), int(t3[4])
     assert 2.0 <= base / ours <= 5.0
+
+
+def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
+    """--project-crossings gives every model the same post-step correction (a rollout file per model)."""
+    from fluidmanip.checkpoint import load
+    from fluidmanip.evaluation.suite import run_rollouts
+
+    cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
+                      stats_samples=2, valid_every=0)
+    ck = train(cfg, progress=False).checkpoint
+    assert load(ck)["graph"]["crossing_offset"] == 0.0
+    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", frames=10, project_crossings=True)
+    import h5py
+
+    with h5py.File(paths[("m", "S")], "r") as f:
+        assert "predicted" in f["episodes"][sorted(f["episodes"])[0]]

@@ -1,0 +1,19 @@
+# Small protocol (docs/protocols.md): the five models share everything but `model`.
+# Data: the 90 training episodes of configs/demo.yaml (30 per family, seed 1) and data/rotation-test.h5.
+# Training: fluidmanip train --config configs/small/mgn.yaml
+train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
+valid: data/rotation-test.h5
+out: runs/small/mgn
+model: mgn
+latent: 48
+processor_steps: 4
+mlp_layers: 2
+batch_size: 2
+steps: 1200
+lr_init: 5.0e-4
+lr_final: 1.0e-5
+stats_samples: 100
+checkpoint_every: 200
+valid_every: 600
+valid_windows: 10
+valid_rollout_frames: 20
