@@ -97,17 +97,17 @@ def cmd_demo(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from fluidmanip.config import load_yaml
+    from fluidmanip.config import load_yaml, parse_overrides
     from fluidmanip.training.config import TrainConfig
 
-    cfg = load_yaml(TrainConfig, args.config)
+    cfg = load_yaml(TrainConfig, args.config, parse_overrides(args.set))
     if args.nproc_per_node > 1 or args.nnodes > 1:
         # Re-launch this command under torchrun; each process runs the single-process path below.
         from torch.distributed.run import main as torchrun
 
         cmd = [f"--nproc-per-node={args.nproc_per_node}", f"--nnodes={args.nnodes}", f"--node-rank={args.node_rank}",
                f"--master-addr={args.master_addr}", f"--master-port={args.master_port}", "-m", "fluidmanip.cli", "train",
-               "--config", str(args.config)] + (["--resume"] if args.resume else []) + \
+               "--config", str(args.config)] + [f"--set={x}" for x in args.set or []] + (["--resume"] if args.resume else []) + \
             ([f"--stop-after={args.stop_after}"] if args.stop_after else [])
         torchrun(cmd)
         return 0
@@ -278,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a learned simulator (one process, or several through torchrun)")
     t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/config.py)")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="replace a config entry, e.g. --set model=gns --set out=runs/small/gns (repeatable)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     t.add_argument("--nproc-per-node", type=int, default=1, help="processes (GPUs) per node, launched with torchrun")
     t.add_argument("--nnodes", type=int, default=1)

@@ -125,8 +125,29 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
-def load_yaml(cls: type[T], path: str | Path) -> T:
-    """Read ``path`` (YAML) into dataclass ``cls``."""
+def parse_overrides(items: list[str] | None) -> dict:
+    """``["model=gns", "steps=100"]`` -> ``{"model": "gns", "steps": 100}`` (values parsed as YAML)."""
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set takes KEY=VALUE, got {item!r}")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+        if isinstance(parsed, str):
+            # YAML 1.1 reads "1e-3" (no dot) as a string; a command line means the number.
+            try:
+                parsed = float(parsed)
+            except ValueError:
+                pass
+        out[key.strip()] = parsed
+    return out
+
+
+def load_yaml(cls: type[T], path: str | Path, overrides: dict | None = None) -> T:
+    """Read ``path`` (YAML) into dataclass ``cls``; ``overrides`` replace top-level keys (unknown keys are an error)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
@@ -134,7 +155,7 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return from_dict(cls, data, where=path.name)
+    return from_dict(cls, {**data, **(overrides or {})}, where=path.name)
 
 
 def dump_yaml(obj: Any) -> str:

@@ -38,3 +38,16 @@ def test_shipped_training_configs_parse():
     for path in sorted(root.glob("*.yaml")):
         cfg = load_yaml(TrainConfig, path)
         assert cfg.train and cfg.steps > 0, path
+
+
+def test_command_line_overrides():
+    from fluidmanip.config import parse_overrides
+    from fluidmanip.training.config import TrainConfig
+
+    over = parse_overrides(["model=gns", "out=runs/small/gns", "steps=10", "lr_init=1e-3"])
+    cfg = load_yaml(TrainConfig, "configs/small.yaml", over)
+    assert (cfg.model, cfg.out, cfg.steps, cfg.latent) == ("gns", "runs/small/gns", 10, 48)
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        parse_overrides(["model"])
+    with pytest.raises(ConfigError, match="unknown key.*modle"):
+        load_yaml(TrainConfig, "configs/small.yaml", parse_overrides(["modle=gns"]))

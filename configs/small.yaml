@@ -1,10 +1,10 @@
-# Small protocol (docs/protocols.md): the five models share everything but `model`.
-# Data: the 90 training episodes of configs/demo.yaml (30 per family, seed 1) and data/rotation-test.h5.
-# Training: fluidmanip train --config configs/small/mgn.yaml
+# Small protocol (docs/protocols.md), one config for all five models:
+#   fluidmanip train --config configs/small.yaml --set model=M --set out=runs/small/M
+#   for M in full, ablated, gns, mgn, mgn_star. Data: the 90 training episodes of configs/demo.yaml.
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5
-out: runs/small/mgn
-model: mgn
+out: runs/small/full
+model: full
 latent: 48
 processor_steps: 4
 mlp_layers: 2
