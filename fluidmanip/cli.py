@@ -239,6 +239,15 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from fluidmanip.evaluation.page import manipulation_page
+
+    if not args.root.is_dir():
+        raise FluidmanipError(f"{args.root} is not a folder; give the folder the manipulation commands wrote into")
+    print(manipulation_page(args.root))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
     sub = p.add_subparsers(dest="command", required=True)
@@ -354,6 +363,11 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
     cp.add_argument("--no-video", action="store_true")
     cp.set_defaults(func=cmd_control_pour)
+
+    rp = sub.add_parser("report", help="assemble a results page from result files")
+    rp.add_argument("which", choices=["manipulation"])
+    rp.add_argument("--root", type=Path, default=Path("results/manipulation"))
+    rp.set_defaults(func=cmd_report)
 
     x = sub.add_parser("experiment", help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")
     x.add_argument("which", choices=["cement-mixer", "tunnelling", "two-jugs"])

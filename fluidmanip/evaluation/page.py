@@ -1,0 +1,140 @@
+"""The manipulation results page: novel tasks, the two failure cases and MPC pouring, from result files.
+
+``fluidmanip report manipulation --root results/manipulation`` reads what the other commands wrote
+under ``ROOT`` and writes ``ROOT/README.md`` plus ``ROOT/mpc_pours.png``; it runs nothing itself:
+
+    ROOT/novel/results.json            fluidmanip evaluate --suite novel ... --out ROOT/novel
+    ROOT/two_jugs/two_jugs.json        fluidmanip experiment two-jugs ... --out ROOT/two_jugs
+    ROOT/cement_mixer/cement_mixer.json  fluidmanip experiment cement-mixer ... --out ROOT/cement_mixer
+    ROOT/tunnelling/tunnelling.json    fluidmanip experiment tunnelling ... --out ROOT/tunnelling
+    ROOT/pour/*/report.json            fluidmanip control pour --target T ... --out ROOT/pour/target-T
+
+A missing part is listed as missing rather than failing the page.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def _read(path: Path):
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _novel(root: Path) -> list[str]:
+    res = _read(root / "novel" / "results.json")
+    if res is None:
+        return ["(missing: run `fluidmanip evaluate --suite novel`)"]
+    lines = ["| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | ms/step | episodes |",
+             "|---|---|---|---|---|---|---|"]
+    for model, sets in res.items():
+        for name, r in sets.items():
+            lines.append(f"| {name} | {model} | {r.get('particles', '')} | {r['chamfer_mm_mean']:.1f} ± {r['chamfer_mm_std']:.1f} | "
+                         f"{r.get('leak_fraction_predicted', float('nan')):.3f} | {r.get('ms_per_step', float('nan')):.0f} | "
+                         f"{r.get('episodes', '')} |")
+    videos = sorted(p.name for p in (root / "novel").glob("video_*.mp4"))
+    lines += ["", "Snapshots: " + ", ".join(f"`novel/{p.name}`" for p in sorted((root / "novel").glob("snapshots_*.png"))),
+              "Videos (ground truth | learned): " + (", ".join(f"`novel/{v}`" for v in videos) or "none")]
+    tj = _read(root / "two_jugs" / "two_jugs.json")
+    if tj:
+        lines += ["", "Two jugs, together and each jug's liquid alone (`two_jugs/two_jugs_solo.png`):", "",
+                  "| scene | particles | Chamfer mm |", "|---|---|---|"]
+        lines += [f"| {k} | {v['particles']} | {v['chamfer_mm']:.1f} |" for k, v in tj.items()]
+    return lines
+
+
+def _cement(root: Path) -> list[str]:
+    res = _read(root / "cement_mixer" / "cement_mixer.json")
+    if res is None:
+        return ["(missing: run `fluidmanip experiment cement-mixer`)"]
+    lines = ["Mean angular velocity of the liquid about the drum axis after the 60-frame spin-up "
+             "(`cement_mixer/cement_mixer_angular_velocity.png`):", "", "| who | rad/s |", "|---|---|"]
+    lines += [f"| {k} | {v['mean_rad_s']:.3f} |" for k, v in res.items()]
+    return lines
+
+
+def _tunnelling(root: Path) -> list[str]:
+    res = _read(root / "tunnelling" / "tunnelling.json")
+    if res is None:
+        return ["(missing: run `fluidmanip experiment tunnelling`)"]
+    speeds = sorted({s for rows in res.values() for s in rows}, key=float)
+    head = "| who | " + " | ".join(f"{float(s):g}× crossings/step | {float(s):g}× inside walls at end" for s in speeds) + " |"
+    lines = ["Fraction of particles per step that cross a wall, and inside walls at the last frame "
+             "(`tunnelling/tunnelling_crossings.png`):", "", head, "|---|" + "---|---|" * len(speeds)]
+    for who, rows in res.items():
+        cells = [f"{rows[s]['crossings']:.4f} | {rows[s]['leaks']:.3f}" if s in rows else " | " for s in speeds]
+        lines.append(f"| {who} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _pours(root: Path) -> tuple[list[str], dict]:
+    reports = [(_read(p), p.parent) for p in sorted((root / "pour").glob("*/report.json"))] if (root / "pour").is_dir() else []
+    reports = [(r, d) for r, d in reports if r]
+    if not reports:
+        return ["(missing: run `fluidmanip control pour`)"], {}
+    reports.sort(key=lambda rd: (rd[0]["target"], rd[0].get("predict_outflow", True)))
+    lines = ["| target | stage switch | fill in the learned model | fill in the ground-truth replay | error (GT − target) | run |",
+             "|---|---|---|---|---|---|"]
+    curves = {}
+    for r, d in reports:
+        rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
+        lines.append(f"| {r['target']:.2f} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
+                     f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
+        if (d / "controls.npz").is_file():
+            curves[d.name] = (r, np.load(d / "controls.npz"))
+    return lines, curves
+
+
+def _plot_pours(curves: dict, path: Path) -> Path | None:
+    if not curves:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for i, (name, (r, z)) in enumerate(curves.items()):
+        c = f"C{i % 10}"
+        axes[0].plot(z["fill_model"], color=c, ls="--", lw=1.2)
+        axes[0].plot(z["fill_ground_truth"], color=c, lw=1.8, label=f"{name} (target {r['target']:.2f})")
+        axes[0].axhline(r["target"], color=c, ls=":", lw=0.8)
+        axes[1].plot(np.degrees(z["angles"]), color=c, lw=1.5, label=name)
+    axes[0].set(xlabel="frame", ylabel="fill level", title="fill: ground-truth replay (solid), learned model (dashed)")
+    axes[1].set(xlabel="frame", ylabel="jug tilt (degrees)", title="optimised tilt")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def manipulation_page(root: Path) -> Path:
+    """Write ``root/README.md`` (and ``root/mpc_pours.png``) from the result files under ``root``."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    pour_lines, curves = _pours(root)
+    fig = _plot_pours(curves, root / "mpc_pours.png")
+    parts = ["# Novel manipulations, failure cases and MPC pouring", "",
+             "Generated by `fluidmanip report manipulation` from the files in this folder; the commands "
+             "that produce them are in docs/protocols.md.", "",
+             "## Zero-shot novel manipulations", "", *_novel(root), "",
+             "## Cement mixer", "", *_cement(root), "",
+             "## Fast rotation (tunnelling)", "", *_tunnelling(root), "",
+             "## MPC pouring", "", *pour_lines, ""]
+    if fig:
+        parts += ["![MPC pours](mpc_pours.png)", ""]
+    extra = root / "NOTES.md"
+    if extra.is_file():
+        parts += ["## Discussion", "", extra.read_text().strip(), ""]
+    out = root / "README.md"
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text("\n".join(parts))
+    os.replace(tmp, out)
+    return out

@@ -1,0 +1,33 @@
+"""The manipulation page from hand-written result files."""
+
+import json
+
+import numpy as np
+
+from fluidmanip import cli
+
+
+def test_page_collects_every_part(tmp_path):
+    root = tmp_path / "m"
+    (root / "novel").mkdir(parents=True)
+    (root / "novel" / "results.json").write_text(json.dumps(
+        {"full": {"Stirring": {"chamfer_mm_mean": 12.34, "chamfer_mm_std": 1.0, "particles": 2100, "episodes": 2,
+                               "leak_fraction_predicted": 0.0, "ms_per_step": 90.0}}}))
+    (root / "cement_mixer").mkdir()
+    (root / "cement_mixer" / "cement_mixer.json").write_text(json.dumps({"ground truth": {"mean_rad_s": 1.5, "curve": [0, 1]}}))
+    (root / "tunnelling").mkdir()
+    (root / "tunnelling" / "tunnelling.json").write_text(json.dumps({"ground truth": {"1.0": {"crossings": 0.0, "leaks": 0.0}}}))
+    for target, gt in ((0.25, 0.27), (0.5, 0.41)):
+        d = root / "pour" / f"target-{target}"
+        d.mkdir(parents=True)
+        (d / "report.json").write_text(json.dumps({"target": target, "fill_model": target, "fill_ground_truth": gt,
+                                                   "predict_outflow": True}))
+        np.savez(d / "controls.npz", fill_model=np.linspace(0, target, 20), fill_ground_truth=np.linspace(0, gt, 20),
+                 angles=np.linspace(0, 1, 20))
+    assert cli.main(["report", "manipulation", "--root", str(root)]) == 0
+    page = (root / "README.md").read_text()
+    assert "| Stirring | full | 2100 | 12.3 ± 1.0 |" in page
+    assert "| ground truth | 1.500 |" in page
+    assert "| 0.25 | predicted outflow | 0.250 | 0.270 | +0.020 |" in page and "| 0.50 | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
+    assert (root / "mpc_pours.png").stat().st_size > 5000
+    assert cli.main(["report", "manipulation", "--root", str(tmp_path / "nothing")]) == 2
