@@ -14,7 +14,12 @@ from fluidmanip.config import to_dict
 from fluidmanip.scenes.config import ObjectConfig, SceneConfig, build_scene
 
 
-def pour_scene(seed: int, frames: int) -> tuple[SceneConfig, dict]:
+# Particles in the jug: 1300 at 6 mm are 281 cm^3, 88 % of the Martini cup's 320 cm^3 cavity, so a
+# 70 % fill is reachable (the training episodes' 1000 would cap the fill at 67 %).
+POUR_PARTICLES = 1300
+
+
+def pour_scene(seed: int, frames: int, particles: int = POUR_PARTICLES) -> tuple[SceneConfig, dict]:
     """Vase jug upright beside the Martini cup (the training layout), held still; and the task geometry."""
     from fluidmanip.scenes.catalog import _pour_layout, count, floor
     from fluidmanip.scenes.config import FillConfig
@@ -23,7 +28,7 @@ def pour_scene(seed: int, frames: int) -> tuple[SceneConfig, dict]:
     jug, cup, d, pivot = _pour_layout(rng, "vase", "martini")
     jug = ObjectConfig(**{**jug.__dict__, "motion": {"type": "static"}})
     axis = np.cross([0.0, 0.0, 1.0], d)
-    cfg = SceneConfig(name="pour_control", objects=(floor(), cup, jug), liquid=(FillConfig("jug", count(1000, 0.006)),),
+    cfg = SceneConfig(name="pour_control", objects=(floor(), cup, jug), liquid=(FillConfig("jug", count(particles, 0.006)),),
                       frames=frames, info={"family": "pour_control", "seed": seed})
     return cfg, {"axis": axis.tolist(), "pivot": list(pivot)}
 

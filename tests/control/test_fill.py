@@ -32,3 +32,18 @@ def test_angular_velocity_of_a_rigid_spin():
     curve = angular_velocity_curve(traj, centers, axes)
     np.testing.assert_allclose(curve, 2 * np.tan(w / 2), rtol=1e-6)  # the chord rate of a finite rotation
     assert np.allclose(angular_velocity_curve(np.repeat(x0[None], 5, 0), centers[:5], axes[:5]), 0.0)
+
+
+def test_pour_scene_can_reach_the_highest_target():
+    """The jug holds enough liquid to fill the cup past the 70 % target, and fits in the jug."""
+    from fluidmanip.control.fill import cavity_volume
+    from fluidmanip.control.pour import pour_scene
+    from fluidmanip.geometry.query import BodyMesh
+    from fluidmanip.scenes.config import build_scene
+
+    cfg, _ = pour_scene(0, 8)
+    sc = build_scene(cfg, 0.006, 0.003)
+    cup, jug = (sc.objects[sc.index(n)] for n in ("cup", "jug"))
+    liquid = len(sc.particles) * 0.006**3
+    assert liquid / cavity_volume(BodyMesh(cup.vertices, cup.faces)) > 0.8
+    assert liquid / cavity_volume(BodyMesh(jug.vertices, jug.faces)) < 0.75
