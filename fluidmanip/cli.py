@@ -231,7 +231,8 @@ def cmd_experiment(args) -> int:
         print(json.dumps(result, indent=1))
         return 0
     if args.which == "cement-mixer":
-        result = X.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames)
+        result = X.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames,
+                                projected=True if args.project_crossings else None)
         print(json.dumps({k: v["mean_rad_s"] for k, v in result.items()}, indent=1))
     else:
         result = X.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
@@ -371,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     x = sub.add_parser("experiment", help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")
     x.add_argument("which", choices=["cement-mixer", "tunnelling", "two-jugs"])
+    x.add_argument("--project-crossings", action="store_true", help="cement-mixer: roll every model out with the crossing projection")
     x.add_argument("--checkpoints", required=True, help="name=path pairs, e.g. paper=runs/full/checkpoint.pt,ours=runs/sv/checkpoint.pt")
     x.add_argument("--out", type=Path, default=Path("results/experiments"))
     x.add_argument("--episodes", type=int, default=2)

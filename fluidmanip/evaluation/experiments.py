@@ -44,7 +44,12 @@ def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, pro
     return paths
 
 
-def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, seed: int = 2, frames: int | None = None) -> dict:
+def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, seed: int = 2, frames: int | None = None,
+                 projected: bool | None = None) -> dict:
+    """Angular velocity of the liquid about the drum axis over time, ground truth and each model.
+
+    ``projected``: None keeps each checkpoint's crossing projection, True / False sets it for all.
+    """
     import h5py
 
     from fluidmanip.data.generate import generate
@@ -54,7 +59,7 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
     out.mkdir(parents=True, exist_ok=True)
     data = out / "cement_mixer.h5"
     generate("cement_mixer", episodes, seed, data, frames=frames, progress=False)
-    rolls = _rollouts(checkpoints, data, out, "cement")
+    rolls = _rollouts(checkpoints, data, out, "cement", projected)
     curves: dict[str, list] = {}
     for label, path in {"ground truth": None, **rolls}.items():
         with h5py.File(path or data, "r") as f:
