@@ -13,7 +13,9 @@ model (activation checkpointing per step keeps memory flat in the horizon), then
 The paper switches stages once the measured fill level reaches the target, and overfills at high
 targets because liquid keeps flowing while the jug returns. With ``predict_outflow`` the switch
 happens earlier: at every replanning the model rolls out "return upright now" over the horizon
-and stage 2 starts as soon as that predicted final fill reaches the target.
+and stage 2 starts as soon as that predicted final fill reaches the target. That prediction runs
+without gradients, so it looks further ahead (``outflow_horizon``) than the optimised horizon: liquid
+already in flight, or still leaving the returning jug, lands inside it.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class MPCSettings:
     max_angle: float = 2.6  # tilt is clamped to [-0.2, max_angle] rad
     smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
     predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
+    outflow_horizon: int = 40  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
     seed: int = 0
     checkpointing: bool = True  # activation checkpointing per step
 
@@ -111,6 +114,14 @@ class MPCResult:
     log: list = field(default_factory=list)
 
 
+def _window(poses: torch.Tensor, start: int, length: int) -> torch.Tensor:
+    """``length`` frames of ``poses`` ``[T, Q, 7]`` from ``start``, the last one held past the end."""
+    w = poses[start:start + length]
+    if w.shape[0] < length:
+        w = torch.cat([w, w[-1:].expand(length - w.shape[0], -1, -1)], 0)
+    return w
+
+
 def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, frames: int, fill_fn,
             settings: MPCSettings | None = None, progress: bool = False) -> MPCResult:
     """Plan and apply ``frames`` frames of jug accelerations.
@@ -140,18 +151,18 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
 
         steps = tqdm(steps, desc=f"mpc fill {task.fill:.2f}", unit="plan")
     for f0 in steps:
-        others = poses_t[h + f0:h + f0 + settings.horizon]
-        if others.shape[0] < settings.horizon:
-            others = torch.cat([others, others[-1:].expand(settings.horizon - others.shape[0], -1, -1)], 0)
+        others = _window(poses_t, h + f0, settings.horizon)
         if stage == 1 and settings.predict_outflow:
             with torch.no_grad():
-                # Return upright at a constant rate over half the horizon, then hold; where does the fill end?
-                n_back = max(settings.horizon // 2, 1)
-                back = torch.zeros(settings.horizon, dtype=dt, device=dev)
+                # Return upright at a constant rate over a few frames, then hold; where does the fill end?
+                n_h = max(settings.outflow_horizon, 1)
+                n_back = max(min(settings.horizon // 2, n_h), 1)
+                back = torch.zeros(n_h, dtype=dt, device=dev)
                 back[0] = -theta / n_back - omega
-                if n_back < settings.horizon:
+                if n_back < n_h:
                     back[n_back] = theta / n_back
-                _, x_end = rollout_cost(sim, hist, pose_hist, others, pose0, task, back, theta, omega, 2, settings)
+                _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
+                                        settings)
                 if fill_fn(x_end.cpu().numpy()) >= task.fill:
                     stage, switch = 2, f0
         alpha = alpha.detach().requires_grad_(True)

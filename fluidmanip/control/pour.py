@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +77,7 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
         "frames": frames,
         "checkpoint": str(checkpoint),
         "predict_outflow": (settings or MPCSettings()).predict_outflow,
+        "settings": asdict(settings or MPCSettings()),
     }
     np.savez(out / "controls.npz", jug_poses=result.jug_poses, angles=result.angles, fill_model=result.fill_model,
              fill_ground_truth=gt_fill)
