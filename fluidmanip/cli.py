@@ -203,7 +203,8 @@ def cmd_control_pour(args) -> int:
     if not 0.0 < args.target < 1.0:
         raise FluidmanipError(f"--target is a fraction of the cup's volume in (0, 1), got {args.target}")
     settings = MPCSettings(horizon=args.horizon, replan=args.replan, iterations=args.iterations,
-                           predict_outflow=not args.paper_switch, outflow_horizon=args.outflow_horizon)
+                           predict_outflow=not args.paper_switch, outflow_horizon=args.outflow_horizon,
+                           tilt_weight=args.tilt_weight)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
                       video=not args.no_video)
     print(json.dumps(report, indent=1))
@@ -361,7 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--replan", type=int, default=5)
     cp.add_argument("--iterations", type=int, default=8)
     cp.add_argument("--seed", type=int, default=0)
-    cp.add_argument("--outflow-horizon", type=int, default=40, help="frames of the predicted return-upright rollout")
+    cp.add_argument("--outflow-horizon", type=int, default=20,
+                    help="frames the predicted return-upright rollout runs on once the jug is upright")
+    cp.add_argument("--tilt-weight", type=float, default=0.01, help="stage-1 tilt-progress weight (0: the paper's cost)")
     cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
     cp.add_argument("--no-video", action="store_true")
     cp.set_defaults(func=cmd_control_pour)

@@ -8,6 +8,10 @@ model (activation checkpointing per step keeps memory flat in the horizon), then
 
 * Stage 1: mean squared distance of all particles to a target point on the jug's rim nearest the
   cup, which tilts the jug until liquid flows.
+  Over a short horizon its gradient points the wrong way: a jug that starts to tilt first leaves
+  its liquid behind (it sloshes away from the rim), so from rest the plan tilts away from the cup
+  and wastes the first ~90 frames. A tilt-progress term (``tilt_weight``: cost per radian short of
+  ``max_angle``) makes the descent direction "tilt toward the cup" from the first plan.
 * Stage 2: the squared tilt angle, which brings the jug back upright.
 
 The paper switches stages once the measured fill level reaches the target, and overfills at high
@@ -47,12 +51,14 @@ class MPCSettings:
     horizon: int = 30  # frames planned ahead
     replan: int = 5  # frames applied per plan
     iterations: int = 8  # Adam steps per plan
-    lr: float = 2e-3  # Adam step on the accelerations (rad / frame^2)
+    lr: float = 4e-3  # Adam step on the accelerations (rad / frame^2)
     init_scale: float = 1e-3  # random initial accelerations (rad / frame^2)
     max_angle: float = 2.6  # tilt is clamped to [-0.2, max_angle] rad
+    max_rate: float = 0.03  # smooth limit on the tilt rate (rad / frame; 1.8 rad/s at 60 fps, inside the training range)
     smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
     predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
-    outflow_horizon: int = 40  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
+    tilt_weight: float = 0.01  # stage 1: cost per rad (per frame) of tilt short of max_angle; 0 = the paper's cost alone
+    outflow_horizon: int = 20  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
     seed: int = 0
     checkpointing: bool = True  # activation checkpointing per step
 
@@ -68,10 +74,16 @@ def tilt_poses(pose0: torch.Tensor, task: PourTask, theta: torch.Tensor) -> torc
     return torch.cat([p, q], -1)
 
 
-def integrate_angles(alpha: torch.Tensor, theta0: torch.Tensor, omega0: torch.Tensor, max_angle: float):
-    """Angles ``[H]`` and rates from accelerations ``[H]`` (per frame), clamped smoothly to the allowed range."""
+def integrate_angles(alpha: torch.Tensor, theta0: torch.Tensor, omega0: torch.Tensor, max_angle: float,
+                     max_rate: float = float("inf")):
+    """Angles ``[H]`` (rad) and raw rates ``[H]`` from accelerations ``[H]`` (rad / frame^2).
+
+    The applied rate is ``max_rate * tanh(raw / max_rate)``: a smooth actuator limit that keeps a
+    gradient when saturated (a hard clip would leave stage 2 unable to turn a saturated tilt back).
+    """
     omega = omega0 + torch.cumsum(alpha, 0)
-    theta = theta0 + torch.cumsum(omega, 0)
+    rate = omega if max_rate == float("inf") else max_rate * torch.tanh(omega / max_rate)
+    theta = theta0 + torch.cumsum(rate, 0)
     return theta.clamp(-0.2, max_angle), omega
 
 
@@ -86,7 +98,7 @@ def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Ten
     ``others`` ``[H, Q, 7]`` holds every object's poses over the horizon (the jug's are replaced).
     Returns ``(cost, final positions [N, 3])``.
     """
-    theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle)
+    theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle, settings.max_rate)
     jug = tilt_poses(pose0, task, theta)
     target_b = torch.as_tensor(task.target, dtype=alpha.dtype, device=alpha.device)
     cost = settings.smooth * torch.sum(alpha**2)
@@ -99,6 +111,8 @@ def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Ten
             hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
         if stage == 1:
             cost = cost + torch.mean(torch.sum((hist[-1] - TP.apply(jug[t], target_b)) ** 2, -1))
+            if settings.tilt_weight:
+                cost = cost + settings.tilt_weight * (settings.max_angle - theta[t])
         else:
             cost = cost + theta[t] ** 2
     return cost, hist[-1]
@@ -154,13 +168,15 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
         others = _window(poses_t, h + f0, settings.horizon)
         if stage == 1 and settings.predict_outflow:
             with torch.no_grad():
-                # Return upright at a constant rate over a few frames, then hold; where does the fill end?
-                n_h = max(settings.outflow_horizon, 1)
-                n_back = max(min(settings.horizon // 2, n_h), 1)
+                # Return upright now at 80 % of the rate limit, then hold; where does the fill end once the
+                # liquid in flight has landed (``outflow_horizon`` more frames)?
+                rate = 0.8 * min(settings.max_rate, 0.2)
+                raw = rate if settings.max_rate == float("inf") else settings.max_rate * float(np.arctanh(0.8))
+                n_back = max(int(np.ceil(float(theta) / rate)), 1)
+                n_h = n_back + max(settings.outflow_horizon, 1)
                 back = torch.zeros(n_h, dtype=dt, device=dev)
-                back[0] = -theta / n_back - omega
-                if n_back < n_h:
-                    back[n_back] = theta / n_back
+                back[0] = -raw - omega
+                back[n_back] = raw
                 _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
                                         settings)
                 if fill_fn(x_end.cpu().numpy()) >= task.fill:
@@ -174,7 +190,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             opt.step()
         log.append({"frame": f0, "stage": stage, "cost": float(cost)})
         with torch.no_grad():
-            th, om = integrate_angles(alpha, theta, omega, settings.max_angle)
+            th, om = integrate_angles(alpha, theta, omega, settings.max_angle, settings.max_rate)
             jug = tilt_poses(pose0, task, th)
             for t in range(min(settings.replan, frames - f0)):
                 control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
@@ -184,6 +200,10 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 out_fill.append(float(fill_fn(out_pos[-1])))
             k = min(settings.replan, frames - f0)
             theta, omega = th[k - 1], om[k - 1]
+            if float(theta) >= settings.max_angle or float(theta) <= -0.2:
+                omega = torch.zeros_like(omega)  # the jug stopped at its limit
+            # Past saturation the raw rate would wind up and stage 2 would need many plans to unwind it.
+            omega = omega.clamp(-1.5 * settings.max_rate, 1.5 * settings.max_rate)
             alpha = torch.cat([alpha[k:], torch.zeros(k, dtype=dt, device=dev)]).detach()
         if stage == 1 and not settings.predict_outflow and out_fill[-1] >= task.fill:
             stage, switch = 2, f0 + k

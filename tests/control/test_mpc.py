@@ -81,3 +81,19 @@ def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
     assert 0.0 <= report["fill_ground_truth"] <= 1.0 and 0.0 <= report["fill_model"] <= 1.0
     data = np.load(tmp_path / "pour" / "controls.npz")
     assert data["jug_poses"].shape == (7, 7) and (tmp_path / "pour" / "fill.png").exists()
+
+
+def test_rate_limit_is_smooth_and_keeps_a_gradient():
+    from fluidmanip.control.mpc import integrate_angles
+
+    alpha = torch.full((30,), 0.01, dtype=torch.float64, requires_grad=True)
+    theta, raw = integrate_angles(alpha, torch.tensor(0.0, dtype=torch.float64), torch.tensor(0.0, dtype=torch.float64),
+                                  max_angle=10.0, max_rate=0.03)
+    rates = torch.diff(theta.detach(), prepend=torch.zeros(1, dtype=torch.float64))
+    assert float(rates.max()) <= 0.03 + 1e-12  # never faster than the limit
+    assert float(raw[-1]) > 0.29  # the raw rate integrates the accelerations unchanged
+    theta[-1].backward()
+    assert float(alpha.grad.abs().min()) > 0.0  # saturated, yet stage 2 can still turn it back
+    # Without a limit it is the plain double integral.
+    th, _ = integrate_angles(alpha.detach()[:3], torch.tensor(0.0, dtype=torch.float64), torch.tensor(0.0, dtype=torch.float64), 10.0)
+    assert np.allclose(th.numpy(), [0.01, 0.03, 0.06])
