@@ -206,7 +206,7 @@ def cmd_control_pour(args) -> int:
                            predict_outflow=not args.paper_switch, outflow_horizon=args.outflow_horizon,
                            tilt_weight=args.tilt_weight)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
-                      video=not args.no_video)
+                      video=not args.no_video, closed_loop=args.closed_loop)
     print(json.dumps(report, indent=1))
     return 0
 
@@ -365,6 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--outflow-horizon", type=int, default=20,
                     help="frames the predicted return-upright rollout runs on once the jug is upright")
     cp.add_argument("--tilt-weight", type=float, default=0.01, help="stage-1 tilt-progress weight (0: the paper's cost)")
+    cp.add_argument("--closed-loop", action="store_true",
+                    help="apply each plan to the ground truth and replan from its state (default: the paper's open loop)")
     cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
     cp.add_argument("--no-video", action="store_true")
     cp.set_defaults(func=cmd_control_pour)

@@ -137,8 +137,14 @@ def _window(poses: torch.Tensor, start: int, length: int) -> torch.Tensor:
 
 
 def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, frames: int, fill_fn,
-            settings: MPCSettings | None = None, progress: bool = False) -> MPCResult:
+            settings: MPCSettings | None = None, progress: bool = False, plant=None) -> MPCResult:
     """Plan and apply ``frames`` frames of jug accelerations.
+
+    Without ``plant`` the plan is applied to the learned model itself (the paper's setting: the
+    result is checked afterwards by replaying the controls open-loop). With ``plant`` — a callable
+    taking one frame's poses ``[Q, 7]`` and returning the positions ``[N, 3]`` it reaches (the
+    ground truth) — the plan is applied there and every replanning starts from the measured state:
+    closed-loop MPC, in which the model's errors no longer accumulate over the whole pour.
 
     Args:
         hist0: ``[H + 1, N, 3]`` initial position history (the liquid at rest in the upright jug).
@@ -194,7 +200,11 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             jug = tilt_poses(pose0, task, th)
             for t in range(min(settings.replan, frames - f0)):
                 control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
-                hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+                if plant is None:
+                    hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+                else:
+                    x = torch.as_tensor(np.asarray(plant(control.cpu().numpy())), dtype=dt, device=dev)
+                    hist, pose_hist = torch.cat([hist[1:], x[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
                 out_pos.append(hist[-1].cpu().numpy())
                 out_theta.append(float(th[t]))
                 out_fill.append(float(fill_fn(out_pos[-1])))
@@ -210,3 +220,19 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
     angles = np.array(out_theta)
     jug_poses = tilt_poses(pose0, task, torch.as_tensor(angles, dtype=dt, device=dev)).cpu().numpy()
     return MPCResult(jug_poses, angles, np.array(out_fill), np.stack(out_pos), switch, log)
+
+
+def open_loop(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, jug: int, jug_poses: np.ndarray) -> np.ndarray:
+    """The learned model's rollout ``[T, N, 3]`` under the applied jug poses ``[T, 7]`` (frame 0 = start)."""
+    dev, dt = sim.device, sim.dtype
+    h = hist0.shape[0] - 1
+    poses_t = torch.as_tensor(poses, dtype=dt, device=dev)
+    hist, pose_hist = hist0.to(dev, dt), poses_t[:h].clone()
+    out = [hist[-1].cpu().numpy()]
+    with torch.no_grad():
+        for t in range(1, len(jug_poses)):
+            control = _window(poses_t, h + t - 1, 1)[0].clone()
+            control[jug] = torch.as_tensor(jug_poses[t], dtype=dt, device=dev)
+            hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+            out.append(hist[-1].cpu().numpy())
+    return np.stack(out)

@@ -34,10 +34,17 @@ def pour_scene(seed: int, frames: int, particles: int = POUR_PARTICLES) -> tuple
 
 
 def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed: int = 0, settings=None,
-             video: bool = True) -> dict:
+             video: bool = True, closed_loop: bool = False) -> dict:
+    """MPC pour to ``target`` (fraction of the cup); writes report.json, controls.npz, fill.png, pour.mp4.
+
+    Open loop (the paper): the plan is applied to the learned model and the resulting jug motion is
+    replayed in the ground truth. Closed loop: the plan is applied to the ground truth and every
+    replanning starts from its state; the model's open-loop rollout under the same motion is kept
+    for comparison.
+    """
     from fluidmanip.checkpoint import simulator_from_checkpoint
     from fluidmanip.control.fill import cavity_volume, fill_fraction
-    from fluidmanip.control.mpc import MPCSettings, PourTask, run_mpc
+    from fluidmanip.control.mpc import MPCSettings, PourTask, open_loop, run_mpc
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.graph.build import HISTORY
     from fluidmanip.groundtruth.params import PBFParams
@@ -59,37 +66,54 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
     sim.init(scene)
     x0 = torch.as_tensor(state.positions, dtype=sim.dtype)
     task = PourTask(jug=jug_i, cup=cup_i, axis=tuple(geo["axis"]), pivot=tuple(geo["pivot"]), target=tuple(geo["pivot"]), fill=target)
-    result = run_mpc(sim, x0.expand(HISTORY + 1, *x0.shape), scene.poses, task, frames, fill_fn, settings or MPCSettings(),
-                     progress=True)
-    # Replay the optimised jug motion in the ground truth.
+    hist0 = x0.expand(HISTORY + 1, *x0.shape)
+    plant = None
+    if closed_loop:
+        holder = [state]
+
+        def plant(control: np.ndarray) -> np.ndarray:
+            holder[0] = gt.step(holder[0], control)
+            return np.array(holder[0].positions, copy=True)
+
+    result = run_mpc(sim, hist0, scene.poses, task, frames, fill_fn, settings or MPCSettings(), progress=True, plant=plant)
     jug_traj = np.concatenate([np.repeat(result.jug_poses[:1], HISTORY, 0), result.jug_poses], 0)
     objects = list(cfg.objects)
     objects[jug_i] = ObjectConfig(**{**objects[jug_i].__dict__, "motion": {"type": "trajectory", "poses": jug_traj.tolist()}})
     replay_cfg = replace(cfg, objects=tuple(objects), frames=len(jug_traj))
     replay = build_scene(replay_cfg, spacing, params.rest_separation)
-    gt_traj = simulate(replay, params)
-    gt_fill = np.array([fill_fn(x) for x in gt_traj[HISTORY:]])
+    if closed_loop:
+        gt_positions, gt_fill = result.positions, result.fill_model
+        model_positions = open_loop(sim, hist0, scene.poses, jug_i, result.jug_poses)
+        model_fill = np.array([fill_fn(x) for x in model_positions])
+    else:
+        # Replay the optimised jug motion in the ground truth.
+        gt_positions = simulate(replay, params)[HISTORY:]
+        gt_fill = np.array([fill_fn(x) for x in gt_positions])
+        model_positions, model_fill = result.positions, result.fill_model
     report = {
         "target": target,
-        "fill_model": float(result.fill_model[-1]),
+        "fill_model": float(model_fill[-1]),
         "fill_ground_truth": float(gt_fill[-1]),
+        "closed_loop": closed_loop,
         "stage_switch_frame": result.stage_switch,
         "frames": frames,
         "checkpoint": str(checkpoint),
         "predict_outflow": (settings or MPCSettings()).predict_outflow,
         "settings": asdict(settings or MPCSettings()),
     }
-    np.savez(out / "controls.npz", jug_poses=result.jug_poses, angles=result.angles, fill_model=result.fill_model,
+    np.savez(out / "controls.npz", jug_poses=result.jug_poses, angles=result.angles, fill_model=model_fill,
              fill_ground_truth=gt_fill)
     (out / "scene.json").write_text(json.dumps(to_dict(replay_cfg)))
-    plot_curves(out / "fill.png", {"learned model": result.fill_model, "ground truth replay": gt_fill},
+    gt_label = "ground truth (closed loop)" if closed_loop else "ground truth replay"
+    model_label = "learned model, open loop" if closed_loop else "learned plan"
+    plot_curves(out / "fill.png", {model_label: model_fill, gt_label: gt_fill},
                 xlabel="frame", ylabel="fill level (fraction of the cup)", title=f"MPC pour, target {target:.2f}")
     if video:
         from fluidmanip.viz.render import RenderObject, render_video
 
         objs = [RenderObject(o.name, o.vertices, o.faces, replay.poses[HISTORY:, k], is_floor=o.plane)
                 for k, o in enumerate(replay.objects)]
-        render_video(out / "pour.mp4", [("ground truth replay", gt_traj[HISTORY:]), ("learned plan", result.positions)], objs,
+        render_video(out / "pour.mp4", [(gt_label, gt_positions), (model_label, model_positions)], objs,
                      stride=2)
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=1))

@@ -76,13 +76,14 @@ def _pours(root: Path) -> tuple[list[str], dict]:
     reports = [(r, d) for r, d in reports if r]
     if not reports:
         return ["(missing: run `fluidmanip control pour`)"], {}
-    reports.sort(key=lambda rd: (rd[0]["target"], rd[0].get("predict_outflow", True)))
-    lines = ["| target | stage switch | fill in the learned model | fill in the ground-truth replay | error (GT − target) | run |",
-             "|---|---|---|---|---|---|"]
+    reports.sort(key=lambda rd: (rd[0].get("closed_loop", False), rd[0]["target"], rd[0].get("predict_outflow", True)))
+    lines = ["| target | loop | stage switch | fill in the learned model | fill in the ground truth | error (GT − target) | run |",
+             "|---|---|---|---|---|---|---|"]
     curves = {}
     for r, d in reports:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
-        lines.append(f"| {r['target']:.2f} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
+        loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
+        lines.append(f"| {r['target']:.2f} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
         if (d / "controls.npz").is_file():
             curves[d.name] = (r, np.load(d / "controls.npz"))
@@ -104,7 +105,7 @@ def _plot_pours(curves: dict, path: Path) -> Path | None:
         axes[0].plot(z["fill_ground_truth"], color=c, lw=1.8, label=f"{name} (target {r['target']:.2f})")
         axes[0].axhline(r["target"], color=c, ls=":", lw=0.8)
         axes[1].plot(np.degrees(z["angles"]), color=c, lw=1.5, label=name)
-    axes[0].set(xlabel="frame", ylabel="fill level", title="fill: ground-truth replay (solid), learned model (dashed)")
+    axes[0].set(xlabel="frame", ylabel="fill level", title="fill: ground truth (solid), learned model (dashed)")
     axes[1].set(xlabel="frame", ylabel="jug tilt (degrees)", title="optimised tilt")
     axes[0].legend(fontsize=7)
     fig.tight_layout()

@@ -97,3 +97,25 @@ def test_rate_limit_is_smooth_and_keeps_a_gradient():
     # Without a limit it is the plain double integral.
     th, _ = integrate_angles(alpha.detach()[:3], torch.tensor(0.0, dtype=torch.float64), torch.tensor(0.0, dtype=torch.float64), 10.0)
     assert np.allclose(th.numpy(), [0.01, 0.03, 0.06])
+
+
+def test_closed_loop_replans_from_the_plant_state():
+    from fluidmanip.control.mpc import open_loop, run_mpc
+
+    sim, hist, pose_hist, pose0, task = setup()
+    frames = 4
+    poses = pose0.expand(frames + 5, 1, 7).clone().numpy()
+    calls = []
+
+    def plant(control):
+        calls.append(control.copy())
+        return hist[-1].numpy() + 0.001 * len(calls)  # a "measured" state the model never predicted
+
+    settings = MPCSettings(horizon=3, replan=2, iterations=1, predict_outflow=False)
+    res = run_mpc(sim, hist, poses, task, frames, lambda x: 0.0, settings, plant=plant)
+    assert len(calls) == frames and res.positions.shape == (frames + 1, 60, 3)
+    for k in range(1, frames + 1):  # the applied trajectory is the plant's
+        assert np.allclose(res.positions[k], hist[-1].numpy() + 0.001 * k)
+    assert np.allclose(calls[-1][0], res.jug_poses[-1])  # the plant saw the jug poses the result reports
+    model = open_loop(sim, hist, poses, 0, res.jug_poses)
+    assert model.shape == res.positions.shape and not np.allclose(model[-1], res.positions[-1])
