@@ -19,7 +19,10 @@ targets because liquid keeps flowing while the jug returns. With ``predict_outfl
 happens earlier: at every replanning the model rolls out "return upright now" over the horizon
 and stage 2 starts as soon as that predicted final fill reaches the target. That prediction runs
 without gradients, so it looks further ahead (``outflow_horizon``) than the optimised horizon: liquid
-already in flight, or still leaving the returning jug, lands inside it.
+already in flight, or still leaving the returning jug, lands inside it. In closed loop the model's
+outflow forecasts are also checked against what the plant did: after every applied segment the
+model forecasts that segment from the same measured start, and the predicted remaining outflow is
+scaled by the measured / forecast ratio of the flow so far (``calibrate``).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class MPCSettings:
     smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
     predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
     tilt_weight: float = 0.01  # stage 1: cost per rad (per frame) of tilt short of max_angle; 0 = the paper's cost alone
+    calibrate: bool = True  # closed loop: scale the predicted outflow by measured / forecast flow so far
     outflow_horizon: int = 20  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
     seed: int = 0
     checkpointing: bool = True  # activation checkpointing per step
@@ -163,6 +167,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
     theta = torch.zeros((), dtype=dt, device=dev)
     omega = torch.zeros((), dtype=dt, device=dev)
     stage, switch = 1, None
+    flow_pred = flow_meas = 0.0  # summed fill increase over applied segments: the model's one-segment forecast, measured
     out_pos, out_theta, out_fill = [hist[-1].detach().cpu().numpy()], [0.0], [float(fill_fn(hist[-1].detach().cpu().numpy()))]
     log = []
     steps = range(0, frames, settings.replan)
@@ -185,7 +190,9 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 back[n_back] = raw
                 _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
                                         settings)
-                if fill_fn(x_end.cpu().numpy()) >= task.fill:
+                now = out_fill[-1]
+                gain = flow_meas / flow_pred if plant is not None and settings.calibrate and flow_pred > 0.01 else 1.0
+                if now + float(np.clip(gain, 0.2, 2.0)) * (fill_fn(x_end.cpu().numpy()) - now) >= task.fill:
                     stage, switch = 2, f0
         alpha = alpha.detach().requires_grad_(True)
         opt = torch.optim.Adam([alpha], lr=settings.lr)
@@ -198,16 +205,24 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
         with torch.no_grad():
             th, om = integrate_angles(alpha, theta, omega, settings.max_angle, settings.max_rate)
             jug = tilt_poses(pose0, task, th)
+            seg_hist, seg_pose, seg_fill, seg_controls = hist, pose_hist, out_fill[-1], []
             for t in range(min(settings.replan, frames - f0)):
                 control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
                 if plant is None:
                     hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
                 else:
+                    seg_controls.append(control)
                     x = torch.as_tensor(np.asarray(plant(control.cpu().numpy())), dtype=dt, device=dev)
                     hist, pose_hist = torch.cat([hist[1:], x[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
                 out_pos.append(hist[-1].cpu().numpy())
                 out_theta.append(float(th[t]))
                 out_fill.append(float(fill_fn(out_pos[-1])))
+            if seg_controls and stage == 1 and settings.calibrate:
+                # What would the model have forecast for this segment from the same measured start?
+                for control in seg_controls:
+                    seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
+                flow_pred += max(float(fill_fn(seg_hist[-1].cpu().numpy())) - seg_fill, 0.0)
+                flow_meas += max(out_fill[-1] - seg_fill, 0.0)
             k = min(settings.replan, frames - f0)
             theta, omega = th[k - 1], om[k - 1]
             if float(theta) >= settings.max_angle or float(theta) <= -0.2:

@@ -76,12 +76,15 @@ def _pours(root: Path) -> tuple[list[str], dict]:
     reports = [(r, d) for r, d in reports if r]
     if not reports:
         return ["(missing: run `fluidmanip control pour`)"], {}
-    reports.sort(key=lambda rd: (rd[0].get("closed_loop", False), rd[0]["target"], rd[0].get("predict_outflow", True)))
+    reports.sort(key=lambda rd: (rd[0].get("closed_loop", False), bool(rd[0].get("settings", {}).get("calibrate")),
+                                 rd[0]["target"], rd[0].get("predict_outflow", True)))
     lines = ["| target | loop | stage switch | fill in the learned model | fill in the ground truth | error (GT − target) | run |",
              "|---|---|---|---|---|---|---|"]
     curves = {}
     for r, d in reports:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
+        if r.get("closed_loop") and r.get("predict_outflow", True) and r.get("settings", {}).get("calibrate"):
+            rule = "predicted outflow, calibrated on the measured flow"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
         lines.append(f"| {r['target']:.2f} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
