@@ -57,7 +57,7 @@ class MPCSettings:
     lr: float = 4e-3  # Adam step on the accelerations (rad / frame^2)
     init_scale: float = 1e-3  # random initial accelerations (rad / frame^2)
     max_angle: float = 2.6  # tilt is clamped to [-0.2, max_angle] rad
-    max_rate: float = 0.03  # smooth limit on the tilt rate (rad / frame; 1.8 rad/s at 60 fps, inside the training range)
+    max_rate: float = 0.02  # smooth limit on the tilt rate (rad / frame; 1.2 rad/s at 60 fps, inside the training range)
     smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
     predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
     tilt_weight: float = 0.01  # stage 1: cost per rad (per frame) of tilt short of max_angle; 0 = the paper's cost alone
@@ -191,8 +191,11 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
                                         settings)
                 now = out_fill[-1]
-                gain = flow_meas / flow_pred if plant is not None and settings.calibrate and flow_pred > 0.01 else 1.0
-                if now + float(np.clip(gain, 0.2, 2.0)) * (fill_fn(x_end.cpu().numpy()) - now) >= task.fill:
+                calibrated = plant is not None and settings.calibrate
+                gain = flow_meas / flow_pred if calibrated and flow_pred > 0.01 else 1.0
+                # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
+                ready = not calibrated or flow_meas > 0.0
+                if ready and now + float(np.clip(gain, 0.2, 2.0)) * (fill_fn(x_end.cpu().numpy()) - now) >= task.fill:
                     stage, switch = 2, f0
         alpha = alpha.detach().requires_grad_(True)
         opt = torch.optim.Adam([alpha], lr=settings.lr)
