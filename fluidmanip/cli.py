@@ -155,7 +155,8 @@ def _evaluate_suite(args) -> int:
         raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
     out = args.out or Path("results") / args.suite
     sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers)
-    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.frames, args.project_crossings)
+    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
+                              args.project_crossings, episodes=args.episodes)
     if args.only_rollouts:
         return 0
     summary = S.summarize(rollouts)
@@ -324,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=10, help="episodes per test set (paper: 120)")
     ev.add_argument("--seed", type=int, default=2, help="test-set seed (training sets use 1)")
     ev.add_argument("--frames", type=int, default=None, help="frames per episode (default 415)")
+    ev.add_argument("--rollout-frames", type=int, default=None,
+                    help="suite: roll out only the first N frames of each test episode (default: all)")
     ev.add_argument("--workers", type=int, default=1)
     ev.add_argument("--device", default="cpu")
     ev.add_argument("--videos", action="store_true", help="also write a ground truth | models mp4 of each snapshot set")

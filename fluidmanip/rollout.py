@@ -77,7 +77,7 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
             E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
             f.attrs["format"] = ROLLOUT_FORMAT
             f.attrs["source"] = str(data)
-            names = ef.names if episodes is None else [ef.names[i] for i in episodes]
+            names = ef.names if episodes is None else [ef.names[i] for i in episodes if i < len(ef.names)]
             bar = None
             if progress:
                 from tqdm import tqdm

@@ -59,8 +59,9 @@ def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int 
 
 
 def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
-                 frames: int | None = None, project_crossings: bool = False) -> dict[tuple[str, str], Path]:
-    """Roll every model out on every set; an existing rollout file is kept.
+                 frames: int | None = None, project_crossings: bool = False,
+                 episodes: int | None = None) -> dict[tuple[str, str], Path]:
+    """Roll every model out on every set (its first ``episodes`` episodes, ``frames`` frames); an existing rollout file is kept.
 
     ``project_crossings`` turns the crossing projection on for every model (offset half a particle
     spacing), so that all models are compared under the same post-step correction.
@@ -77,7 +78,8 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
                 if sim is None:
                     over = {"crossing_offset": 0.5 * float(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
                     sim, _ = simulator_from_checkpoint(ckpt, device, **over)
-                rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames)
+                rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames,
+                             episodes=None if episodes is None else list(range(episodes)))
             paths[(model, name)] = path
     return paths
 
