@@ -59,8 +59,10 @@ def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
                       stats_samples=2, valid_every=0)
     ck = train(cfg, progress=False).checkpoint
     assert load(ck)["graph"]["crossing_offset"] == 0.0
-    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", frames=10, project_crossings=True)
+    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", frames=10, project_crossings=True, episodes=1)
     import h5py
 
     with h5py.File(paths[("m", "S")], "r") as f:
-        assert "predicted" in f["episodes"][sorted(f["episodes"])[0]]
+        assert len(f["episodes"]) == 1  # only the first episode
+        ep = f["episodes"][sorted(f["episodes"])[0]]
+        assert "predicted" in ep and len(ep["predicted"]) == 10  # only the first frames
