@@ -1,0 +1,27 @@
+train:
+- data/rotation-train.h5
+- data/translation-train.h5
+- data/fullbody-train.h5
+valid: data/rotation-test.h5
+out: runs/small/mgn
+model: mgn
+latent: 48
+processor_steps: 4
+mlp_layers: 2
+r_liquid: 1.8
+r_object: 2.4
+surface_velocity: false
+noise: 0.0084
+batch_size: 2
+steps: 1200
+lr_init: 0.0005
+lr_final: 1.0e-05
+stats_samples: 100
+seed: 0
+log_every: 20
+checkpoint_every: 200
+valid_every: 600
+valid_windows: 10
+valid_rollout_frames: 20
+max_episodes: null
+device: cpu
