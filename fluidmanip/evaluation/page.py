@@ -85,6 +85,8 @@ def _pours(root: Path) -> tuple[list[str], dict]:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
         if r.get("closed_loop") and r.get("predict_outflow", True) and r.get("settings", {}).get("calibrate"):
             rule = "predicted outflow, calibrated on the measured flow"
+        if r.get("settings", {}).get("tilt_weight", 1.0) == 0.0:
+            rule += "; the paper's stage-1 cost alone"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
         lines.append(f"| {r['target']:.2f} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
