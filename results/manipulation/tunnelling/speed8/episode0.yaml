@@ -1,0 +1,80 @@
+name: rotation
+objects:
+- name: floor
+  mesh: floor
+  kinematic: false
+  position:
+  - 0.0
+  - 0.0
+  - 0.0
+  rotation:
+  - 0.0
+  - 0.0
+  - 0.0
+  motion: null
+  plane: true
+  scale: 1.0
+  thin_shell: null
+- name: cup
+  mesh: martini
+  kinematic: false
+  position:
+  - 0.10307913328710593
+  - -0.08211631055297232
+  - 0.0
+  rotation:
+  - 0.0
+  - 0.0
+  - 0.0
+  motion: null
+  plane: false
+  scale: 1.0
+  thin_shell: null
+- name: jug
+  mesh: vase
+  kinematic: true
+  position:
+  - 0.035498550285245414
+  - -0.029448467326912753
+  - 0.14766861158613562
+  rotation:
+  - 0.0
+  - 0.0
+  - 5.621173249414588
+  motion:
+    type: velocities
+    angular:
+    - - 0
+      - - 0.0
+        - 0.0
+        - 0.0
+    - - 2
+      - - 9.523938851270133
+        - 12.220613198082154
+        - -4.188472973600404
+    - - 9
+      - - 0.0
+        - 0.0
+        - 0.0
+    pivot:
+    - 0.044876977866476986
+    - 0.0
+    - 0.12030094379080593
+    smoothing: 12
+    noise: null
+  plane: false
+  scale: 1.0
+  thin_shell: null
+liquid:
+- container: jug
+  particles: 1000
+  box: null
+frames: 120
+dt: 0.016666666666666666
+settle_frames: 40
+viscosity: null
+info:
+  family: rotation
+  pour: true
+  seed: 2
+  episode: 1
