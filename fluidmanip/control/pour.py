@@ -97,6 +97,7 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
         "closed_loop": closed_loop,
         "stage_switch_frame": result.stage_switch,
         "frames": frames,
+        "scene_seed": seed,
         "checkpoint": str(checkpoint),
         "predict_outflow": (settings or MPCSettings()).predict_outflow,
         "settings": asdict(settings or MPCSettings()),
