@@ -181,8 +181,10 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             with torch.no_grad():
                 # Return upright now at 80 % of the rate limit, then hold; where does the fill end once the
                 # liquid in flight has landed (``outflow_horizon`` more frames)?
-                rate = 0.8 * min(settings.max_rate, 0.2)
-                raw = rate if settings.max_rate == float("inf") else settings.max_rate * float(np.arctanh(0.8))
+                if settings.max_rate == float("inf"):
+                    rate = raw = 0.16
+                else:  # the raw rate whose tanh-limited value is 80 % of the limit
+                    rate, raw = 0.8 * settings.max_rate, settings.max_rate * float(np.arctanh(0.8))
                 n_back = max(int(np.ceil(float(theta) / rate)), 1)
                 n_h = n_back + max(settings.outflow_horizon, 1)
                 back = torch.zeros(n_h, dtype=dt, device=dev)
@@ -220,7 +222,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 out_pos.append(hist[-1].cpu().numpy())
                 out_theta.append(float(th[t]))
                 out_fill.append(float(fill_fn(out_pos[-1])))
-            if seg_controls and stage == 1 and settings.calibrate:
+            if seg_controls and stage == 1 and settings.calibrate and settings.predict_outflow:
                 # What would the model have forecast for this segment from the same measured start?
                 for control in seg_controls:
                     seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
