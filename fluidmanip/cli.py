@@ -205,7 +205,8 @@ def cmd_control_pour(args) -> int:
         raise FluidmanipError(f"--target is a fraction of the cup's volume in (0, 1), got {args.target}")
     settings = MPCSettings(horizon=args.horizon, replan=args.replan, iterations=args.iterations,
                            predict_outflow=not args.paper_switch, outflow_horizon=args.outflow_horizon,
-                           tilt_weight=args.tilt_weight)
+                           tilt_weight=args.tilt_weight, gain_window=args.gain_window, gain_range=(0.2, args.gain_max),
+                           split_switch=not args.no_split_switch, return_rate=args.return_rate)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
                       video=not args.no_video, closed_loop=args.closed_loop)
     print(json.dumps(report, indent=1))
@@ -368,6 +369,12 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--outflow-horizon", type=int, default=20,
                     help="frames the predicted return-upright rollout runs on once the jug is upright")
     cp.add_argument("--tilt-weight", type=float, default=0.01, help="stage-1 tilt-progress weight (0: the paper's cost)")
+    cp.add_argument("--gain-window", type=int, default=3,
+                    help="closed loop: segments pooled for the measured / forecast flow gain (0: all)")
+    cp.add_argument("--gain-max", type=float, default=5.0, help="closed loop: upper clip of that gain")
+    cp.add_argument("--no-split-switch", action="store_true",
+                    help="switch stages only at replanning frames (default: inside a segment where the measured flow closes the gap)")
+    cp.add_argument("--return-rate", type=float, default=None, help="stage-2 tilt-rate limit, rad/frame (default: the stage-1 limit)")
     cp.add_argument("--closed-loop", action="store_true",
                     help="apply each plan to the ground truth and replan from its state (default: the paper's open loop)")
     cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")

@@ -48,3 +48,19 @@ def test_crossing_fraction_counts_tunnelling():
     still = np.stack([x, x, x])
     np.testing.assert_allclose(crossing_fraction(still, poses, [body]), [1.0, 0.0])
     assert crossing_fraction(still, poses, [None]).sum() == 0
+
+
+def test_crossed_walls_marks_each_particle_and_leaks_split_walls_from_floor():
+    from fluidmanip.evaluation.metrics import crossed_walls, inside_solids
+    from fluidmanip.geometry.query import BodyMesh
+
+    body = BodyMesh.from_trimesh(trimesh.creation.box([0.004, 0.2, 0.2]))
+    x = np.array([[0.01, 0.0, 0.05], [-0.05, 0.0, 0.05], [0.01, 0.0, -0.01]])
+    # The wall sweeps from x = -0.01 past x = 0.01 in the first step: only particles 0 and 2 are jumped over.
+    poses = np.stack([P.make_pose([-0.01, 0, 0]), P.make_pose([0.03, 0, 0])])[:, None]
+    crossed = crossed_walls(np.stack([x, x]), poses, [body])
+    assert crossed.shape == (1, 3) and crossed[0].tolist() == [True, False, True]
+    floor_pose = np.broadcast_to(P.IDENTITY, (1, 7))
+    inside = np.array([[-0.01, 0.0, 0.05], [0.05, 0.0, 0.05], [0.05, 0.0, -0.01]])  # in the wall, free, below the floor
+    walls, floors = inside_solids(inside[None], np.stack([poses[0, 0], floor_pose[0]])[None], [body, None], [False, True])
+    assert walls[0].tolist() == [True, False, False] and floors[0].tolist() == [False, False, True]

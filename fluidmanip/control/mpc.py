@@ -22,7 +22,13 @@ without gradients, so it looks further ahead (``outflow_horizon``) than the opti
 already in flight, or still leaving the returning jug, lands inside it. In closed loop the model's
 outflow forecasts are also checked against what the plant did: after every applied segment the
 model forecasts that segment from the same measured start, and the predicted remaining outflow is
-scaled by the measured / forecast ratio of the flow so far (``calibrate``).
+scaled by the measured / forecast ratio of the flow over the last few segments (``calibrate``,
+``gain_window``; the model's bias changes as the stream develops, so recent segments say more).
+
+Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour one segment can
+add a fifth of the cup. So when the forecast says "not yet" but the flow measured over the last
+segment would close the gap within the next one, the switch is scheduled inside that segment, at
+the frame where the gap is expected to close, and the plan is cut there.
 """
 
 from __future__ import annotations
@@ -61,7 +67,11 @@ class MPCSettings:
     smooth: float = 1e2  # weight of the squared accelerations (keeps motions smooth)
     predict_outflow: bool = True  # switch to stage 2 when the predicted final fill reaches the target
     tilt_weight: float = 0.01  # stage 1: cost per rad (per frame) of tilt short of max_angle; 0 = the paper's cost alone
-    calibrate: bool = True  # closed loop: scale the predicted outflow by measured / forecast flow so far
+    calibrate: bool = True  # closed loop: scale the predicted outflow by measured / forecast flow
+    gain_window: int = 3  # segments with flow pooled for the calibration gain (0 = all since the start)
+    gain_range: tuple[float, float] = (0.2, 5.0)  # clip of the calibration gain
+    split_switch: bool = True  # with predict_outflow: switch inside a segment where the measured flow closes the gap
+    return_rate: float | None = None  # stage-2 tilt-rate limit (rad / frame); None = max_rate
     outflow_horizon: int = 20  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
     seed: int = 0
     checkpointing: bool = True  # activation checkpointing per step
@@ -91,6 +101,20 @@ def integrate_angles(alpha: torch.Tensor, theta0: torch.Tensor, omega0: torch.Te
     return theta.clamp(-0.2, max_angle), omega
 
 
+def rate_limit(settings: MPCSettings, stage: int) -> float:
+    """The tilt-rate limit of a stage (rad / frame)."""
+    return settings.max_rate if stage == 1 or settings.return_rate is None else settings.return_rate
+
+
+def calibration_gain(pred: list[float], meas: list[float], window: int, lo: float, hi: float) -> float:
+    """Measured / forecast flow over the last ``window`` segments that had flow in either (0 = all); 1 without data."""
+    pairs = [(p, m) for p, m in zip(pred, meas) if p > 0.0 or m > 0.0]
+    if window > 0:
+        pairs = pairs[-window:]
+    fp, fm = sum(p for p, _ in pairs), sum(m for _, m in pairs)
+    return float(np.clip(fm / fp, lo, hi)) if fp > 0.01 else 1.0
+
+
 def _step(sim: LearnedSimulator, meshes, hist, pose_hist, control):
     return advance(sim.model, sim.settings, meshes, hist, pose_hist, control)
 
@@ -102,7 +126,7 @@ def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Ten
     ``others`` ``[H, Q, 7]`` holds every object's poses over the horizon (the jug's are replaced).
     Returns ``(cost, final positions [N, 3])``.
     """
-    theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle, settings.max_rate)
+    theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle, rate_limit(settings, stage))
     jug = tilt_poses(pose0, task, theta)
     target_b = torch.as_tensor(task.target, dtype=alpha.dtype, device=alpha.device)
     cost = settings.smooth * torch.sum(alpha**2)
@@ -167,24 +191,30 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
     theta = torch.zeros((), dtype=dt, device=dev)
     omega = torch.zeros((), dtype=dt, device=dev)
     stage, switch = 1, None
-    flow_pred = flow_meas = 0.0  # summed fill increase over applied segments: the model's one-segment forecast, measured
+    seg_pred, seg_meas = [], []  # fill increase per applied segment: the model's one-segment forecast, measured
+    switch_in = None  # frames of the current plan still to apply before stage 2 starts
     out_pos, out_theta, out_fill = [hist[-1].detach().cpu().numpy()], [0.0], [float(fill_fn(hist[-1].detach().cpu().numpy()))]
     log = []
-    steps = range(0, frames, settings.replan)
+    bar = None
     if progress:
         from tqdm import tqdm
 
-        steps = tqdm(steps, desc=f"mpc fill {task.fill:.2f}", unit="plan")
-    for f0 in steps:
+        bar = tqdm(total=frames, desc=f"mpc fill {task.fill:.2f}", unit="frame")
+    f0 = 0
+    while f0 < frames:
         others = _window(poses_t, h + f0, settings.horizon)
-        if stage == 1 and settings.predict_outflow:
+        if switch_in == 0:
+            stage, switch, switch_in = 2, f0, None
+        diag = {}
+        if stage == 1 and settings.predict_outflow and switch_in is None:
             with torch.no_grad():
                 # Return upright now at 80 % of the rate limit, then hold; where does the fill end once the
                 # liquid in flight has landed (``outflow_horizon`` more frames)?
-                if settings.max_rate == float("inf"):
+                r2 = rate_limit(settings, 2)
+                if r2 == float("inf"):
                     rate = raw = 0.16
                 else:  # the raw rate whose tanh-limited value is 80 % of the limit
-                    rate, raw = 0.8 * settings.max_rate, settings.max_rate * float(np.arctanh(0.8))
+                    rate, raw = 0.8 * r2, r2 * float(np.arctanh(0.8))
                 n_back = max(int(np.ceil(float(theta) / rate)), 1)
                 n_h = n_back + max(settings.outflow_horizon, 1)
                 back = torch.zeros(n_h, dtype=dt, device=dev)
@@ -194,11 +224,18 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                                         settings)
                 now = out_fill[-1]
                 calibrated = plant is not None and settings.calibrate
-                gain = flow_meas / flow_pred if calibrated and flow_pred > 0.01 else 1.0
+                gain = calibration_gain(seg_pred, seg_meas, settings.gain_window, *settings.gain_range) if calibrated else 1.0
                 # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
-                ready = not calibrated or flow_meas > 0.0
-                if ready and now + float(np.clip(gain, 0.2, 2.0)) * (fill_fn(x_end.cpu().numpy()) - now) >= task.fill:
+                ready = not calibrated or sum(seg_meas) > 0.0
+                final = now + gain * (fill_fn(x_end.cpu().numpy()) - now)
+                # Fill gained per frame over the last segment: what waiting one more frame roughly adds.
+                last = len(out_fill) - 1 - min(settings.replan, len(out_fill) - 1)
+                flow_rate = (out_fill[-1] - out_fill[last]) / max(len(out_fill) - 1 - last, 1)
+                if ready and final >= task.fill:
                     stage, switch = 2, f0
+                elif ready and settings.split_switch and flow_rate > 0.0 and final + settings.replan * flow_rate > task.fill:
+                    switch_in = max(int(np.ceil((task.fill - final) / flow_rate)), 1)
+                diag = {"gain": gain, "forecast_final": float(final), "flow_rate": float(flow_rate)}
         alpha = alpha.detach().requires_grad_(True)
         opt = torch.optim.Adam([alpha], lr=settings.lr)
         for _ in range(settings.iterations):
@@ -206,12 +243,14 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             opt.zero_grad()
             cost.backward()
             opt.step()
-        log.append({"frame": f0, "stage": stage, "cost": float(cost)})
+        entry = {"frame": f0, "stage": stage, "cost": float(cost)}
+        log.append({**entry, **diag})
+        k = min(settings.replan, frames - f0, switch_in or settings.replan)
         with torch.no_grad():
-            th, om = integrate_angles(alpha, theta, omega, settings.max_angle, settings.max_rate)
+            th, om = integrate_angles(alpha, theta, omega, settings.max_angle, rate_limit(settings, stage))
             jug = tilt_poses(pose0, task, th)
             seg_hist, seg_pose, seg_fill, seg_controls = hist, pose_hist, out_fill[-1], []
-            for t in range(min(settings.replan, frames - f0)):
+            for t in range(k):
                 control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
                 if plant is None:
                     hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
@@ -226,17 +265,24 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 # What would the model have forecast for this segment from the same measured start?
                 for control in seg_controls:
                     seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
-                flow_pred += max(float(fill_fn(seg_hist[-1].cpu().numpy())) - seg_fill, 0.0)
-                flow_meas += max(out_fill[-1] - seg_fill, 0.0)
-            k = min(settings.replan, frames - f0)
+                seg_pred.append(max(float(fill_fn(seg_hist[-1].cpu().numpy())) - seg_fill, 0.0))
+                seg_meas.append(max(out_fill[-1] - seg_fill, 0.0))
             theta, omega = th[k - 1], om[k - 1]
             if float(theta) >= settings.max_angle or float(theta) <= -0.2:
                 omega = torch.zeros_like(omega)  # the jug stopped at its limit
             # Past saturation the raw rate would wind up and stage 2 would need many plans to unwind it.
-            omega = omega.clamp(-1.5 * settings.max_rate, 1.5 * settings.max_rate)
+            lim = rate_limit(settings, stage)
+            omega = omega.clamp(-1.5 * lim, 1.5 * lim)
             alpha = torch.cat([alpha[k:], torch.zeros(k, dtype=dt, device=dev)]).detach()
+        if switch_in is not None:
+            switch_in -= k
         if stage == 1 and not settings.predict_outflow and out_fill[-1] >= task.fill:
             stage, switch = 2, f0 + k
+        f0 += k
+        if bar is not None:
+            bar.update(k)
+    if bar is not None:
+        bar.close()
     angles = np.array(out_theta)
     jug_poses = tilt_poses(pose0, task, torch.as_tensor(angles, dtype=dt, device=dev)).cpu().numpy()
     return MPCResult(jug_poses, angles, np.array(out_fill), np.stack(out_pos), switch, log)

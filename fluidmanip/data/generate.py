@@ -87,6 +87,8 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
     run_params = params.for_particle_count(len(scene.particles))
     if cfg.viscosity is not None:
         run_params = dataclasses.replace(run_params, xsph=cfg.viscosity)
+    if cfg.wall_friction is not None:
+        run_params = dataclasses.replace(run_params, friction=cfg.wall_friction)
     solver = PBFSolver(run_params, device)
     t0 = time.perf_counter()
     state = solver.init(scene)
@@ -105,7 +107,7 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
     with h5py.File(tmp, "w") as f:
         E.write_root(f, meta)
         E.write_episode(f, index, positions, scene.poses, objects, meshes,
-                        {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name, "viscosity": run_params.xsph,
+                        {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name, "viscosity": run_params.xsph, "friction": run_params.friction,
                          "substeps": run_params.substeps})
     os.replace(tmp, part_path)
     return {"index": index, "particles": len(scene.particles), "settle_s": t1 - t0,

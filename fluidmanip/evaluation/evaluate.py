@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation.metrics import chamfer_curve, crossing_fraction, leak_fraction, position_mse
+from fluidmanip.evaluation.metrics import chamfer_curve, crossed_walls, inside_solids, position_mse
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
 
@@ -51,11 +51,16 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
                 bodies = [None if p else BodyMesh(f["meshes"][m]["vertices"][()], f["meshes"][m]["faces"][()])
                           for m, p in zip(names, planes)]
                 last = slice(len(true) - 1, len(true))
-                row["leak_fraction_predicted"] = float(leak_fraction(pred[last], poses[last], bodies, planes)[0])
-                row["leak_fraction_ground_truth"] = float(leak_fraction(true[last], poses[last], bodies, planes)[0])
-                # Tunnelling: particles per step whose body-relative path crosses a surface (mean over steps).
-                row["crossings_per_step_predicted"] = float(crossing_fraction(pred[HISTORY:], poses[HISTORY:], bodies).mean())
-                row["crossings_per_step_ground_truth"] = float(crossing_fraction(true[HISTORY:], poses[HISTORY:], bodies).mean())
+                for key, x in (("predicted", pred), ("ground_truth", true)):
+                    walls, floors = inside_solids(x[last], poses[last], bodies, planes)
+                    row[f"leak_fraction_{key}"] = float((walls | floors).mean())
+                    row[f"wall_leak_fraction_{key}"] = float(walls.mean())  # inside a mesh solid at the end
+                    row[f"floor_leak_fraction_{key}"] = float(floors.mean())  # below a floor plane at the end
+                    # Tunnelling: particles per step whose body-relative path crosses a mesh surface (mean over
+                    # steps), and the share of particles that crossed one at least once over the rollout.
+                    crossed = crossed_walls(x[HISTORY:], poses[HISTORY:], bodies)
+                    row[f"crossings_per_step_{key}"] = float(crossed.mean()) if crossed.size else 0.0
+                    row[f"crossed_fraction_{key}"] = float(crossed.any(0).mean()) if crossed.size else 0.0
             rows.append(row)
     scores = np.array([r["chamfer_mm"] for r in rows])
     return {

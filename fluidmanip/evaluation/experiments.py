@@ -85,6 +85,16 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
     return result
 
 
+# Tunnelling measures per speed: name -> evaluate_file field (suffixed _predicted / _ground_truth).
+TUNNELLING_MEASURES = {
+    "crossings": "crossings_per_step",  # particles crossing a mesh wall per step (fraction)
+    "crossed": "crossed_fraction",  # particles that crossed a mesh wall at least once: now inside or behind it
+    "wall_leaks": "wall_leak_fraction",  # inside a mesh solid at the last frame
+    "floor_leaks": "floor_leak_fraction",  # below the floor plane at the last frame
+    "leaks": "leak_fraction",  # inside any solid (walls or floor) at the last frame
+}
+
+
 def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8.0), episodes: int = 2, seed: int = 2,
                frames: int | None = 200) -> dict:
     from fluidmanip.data.generate import generate
@@ -114,11 +124,11 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
                 for label, path in _rollouts(checkpoints, data, scene_dir, f"ep{i}", projected, frames).items():
                     r = evaluate_file(path)["episodes"][0]
                     for who, key in ((label, "predicted"), ("ground truth", "ground_truth")):
-                        cell = table.setdefault(who, {}).setdefault(speed, {"crossings": [], "leaks": []})
+                        cell = table.setdefault(who, {}).setdefault(speed, {k: [] for k in TUNNELLING_MEASURES})
                         if who == "ground truth" and (projected or label != list(checkpoints)[0]):
                             continue
-                        cell["crossings"].append(r[f"crossings_per_step_{key}"])
-                        cell["leaks"].append(r[f"leak_fraction_{key}"])
+                        for k, field in TUNNELLING_MEASURES.items():
+                            cell[k].append(r[f"{field}_{key}"])
     summary = {who: {str(s): {k: float(np.mean(v)) for k, v in cell.items()} for s, cell in rows.items()} for who, rows in table.items()}
     (out / "tunnelling.json").write_text(json.dumps(summary, indent=1))
     speeds_arr = np.array(speeds, dtype=float)
@@ -126,6 +136,10 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
                 {who: np.array([summary[who][str(s)]["crossings"] for s in speeds]) for who in summary},
                 x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles crossing a wall per step (fraction)",
                 title="tunnelling against rotation speed")
+    plot_curves(out / "tunnelling_leaks.png",
+                {who: np.array([summary[who][str(s)]["crossed"] for s in speeds]) for who in summary},
+                x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles that crossed a wall (fraction)",
+                title="particles ending inside or behind walls")
     return summary
 
 

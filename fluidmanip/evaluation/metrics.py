@@ -32,29 +32,34 @@ def position_mse(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
     return np.mean(np.sum((np.asarray(pred, np.float64) - np.asarray(true, np.float64)) ** 2, -1), -1)
 
 
-def leak_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list, planes: list[bool]) -> np.ndarray:
-    """Per-frame fraction ``[T]`` of particles inside any solid (signed distance < 0; below a floor plane).
+def inside_solids(positions: np.ndarray, poses: np.ndarray, bodies: list, planes: list[bool]) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame and particle ``([T, N], [T, N])`` bools: inside a mesh solid (signed distance < 0), below a floor plane.
 
     ``bodies[k]`` is a :class:`fluidmanip.geometry.query.BodyMesh` (ignored where ``planes[k]``).
     """
     from fluidmanip.geometry import pose as P
     from fluidmanip.geometry.query import closest_points
 
-    out = np.zeros(len(positions))
+    walls = np.zeros(positions.shape[:2], dtype=bool)
+    floors = np.zeros(positions.shape[:2], dtype=bool)
     for t, x in enumerate(positions):
-        inside = np.zeros(len(x), dtype=bool)
         for k, body in enumerate(bodies):
             if planes[k]:
-                inside |= P.apply_inverse(poses[t, k], x)[:, 2] < 0.0
+                floors[t] |= P.apply_inverse(poses[t, k], x)[:, 2] < 0.0
             else:
-                inside |= closest_points(body, poses[t, k], x, max_dist=0.05).signed_distance < 0.0
-        out[t] = inside.mean()
-    return out
+                walls[t] |= closest_points(body, poses[t, k], x, max_dist=0.05).signed_distance < 0.0
+    return walls, floors
 
 
-def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
-    """Per step ``[T - 1]``: the fraction of particles whose path relative to some object (old position in the
-    old body frame to new position in the new one) crosses that object's surface: tunnelling through walls.
+def leak_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list, planes: list[bool]) -> np.ndarray:
+    """Per-frame fraction ``[T]`` of particles inside any solid (signed distance < 0; below a floor plane)."""
+    walls, floors = inside_solids(positions, poses, bodies, planes)
+    return (walls | floors).mean(1)
+
+
+def crossed_walls(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
+    """Per step and particle ``[T - 1, N]`` bools: the particle's path relative to some object (old position in
+    the old body frame to new position in the new one) crosses that object's surface: tunnelling through walls.
 
     ``bodies[k]`` is a :class:`fluidmanip.geometry.query.BodyMesh`, or ``None`` to skip object k (floor planes).
     """
@@ -62,12 +67,15 @@ def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) ->
 
     from fluidmanip.geometry.query import crossing_faces
 
-    out = np.zeros(max(len(positions) - 1, 0))
+    out = np.zeros((max(len(positions) - 1, 0), positions.shape[1]), dtype=bool)
     for t in range(len(positions) - 1):
-        crossed = np.zeros(positions.shape[1], dtype=bool)
         x0, x1 = torch.as_tensor(positions[t]), torch.as_tensor(positions[t + 1])
         for k, body in enumerate(bodies):
             if body is not None:
-                crossed |= crossing_faces(body, poses[t, k], poses[t + 1, k], x0, x1).numpy() >= 0
-        out[t] = crossed.mean()
+                out[t] |= crossing_faces(body, poses[t, k], poses[t + 1, k], x0, x1).numpy() >= 0
     return out
+
+
+def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
+    """Per step ``[T - 1]``: the fraction of particles that cross a wall in that step (see :func:`crossed_walls`)."""
+    return crossed_walls(positions, poses, bodies).mean(1)

@@ -62,12 +62,18 @@ def _tunnelling(root: Path) -> list[str]:
     if res is None:
         return ["(missing: run `fluidmanip experiment tunnelling`)"]
     speeds = sorted({s for rows in res.values() for s in rows}, key=float)
-    head = "| who | " + " | ".join(f"{float(s):g}× crossings/step | {float(s):g}× inside walls at end" for s in speeds) + " |"
-    lines = ["Fraction of particles per step that cross a wall, and inside walls at the last frame "
-             "(`tunnelling/tunnelling_crossings.png`):", "", head, "|---|" + "---|---|" * len(speeds)]
+    lines = ["Per tilt speed: particles crossing a mesh wall per step; particles that crossed one at least once over "
+             "the rollout (now inside or behind it; `tunnelling/tunnelling_leaks.png`); inside a wall and below the "
+             "floor at the last frame (fractions of all particles; per-step curve `tunnelling/tunnelling_crossings.png`):",
+             "", "| who | speed | crossings / step | crossed a wall | inside walls at end | below floor at end |",
+             "|---|---|---|---|---|---|"]
+    nan = float("nan")
     for who, rows in res.items():
-        cells = [f"{rows[s]['crossings']:.4f} | {rows[s]['leaks']:.3f}" if s in rows else " | " for s in speeds]
-        lines.append(f"| {who} | " + " | ".join(cells) + " |")
+        for sp in speeds:
+            if sp in rows:
+                r = rows[sp]
+                lines.append(f"| {who} | {float(sp):g}× | {r.get('crossings', nan):.4f} | {r.get('crossed', nan):.3f} | "
+                             f"{r.get('wall_leaks', nan):.3f} | {r.get('floor_leaks', nan):.3f} |")
     return lines
 
 
@@ -78,8 +84,8 @@ def _pours(root: Path) -> tuple[list[str], dict]:
         return ["(missing: run `fluidmanip control pour`)"], {}
     reports.sort(key=lambda rd: (rd[0].get("closed_loop", False), bool(rd[0].get("settings", {}).get("calibrate")),
                                  rd[0]["target"], rd[0].get("predict_outflow", True)))
-    lines = ["| target | loop | stage switch | fill in the learned model | fill in the ground truth | error (GT − target) | run |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| target | layout | loop | stage switch | fill in the learned model | fill in the ground truth | error (GT − target) | run |",
+             "|---|---|---|---|---|---|---|---|"]
     curves = {}
     for r, d in reports:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
@@ -88,7 +94,7 @@ def _pours(root: Path) -> tuple[list[str], dict]:
         if r.get("settings", {}).get("tilt_weight", 1.0) == 0.0:
             rule += "; the paper's stage-1 cost alone"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
-        lines.append(f"| {r['target']:.2f} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
+        lines.append(f"| {r['target']:.2f} | {r.get('scene_seed', '')} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
         if (d / "controls.npz").is_file():
             curves[d.name] = (r, np.load(d / "controls.npz"))

@@ -272,12 +272,16 @@ def two_jugs(rng, spacing, frames=415):
 def cement_mixer(rng, spacing, frames=415):
     rad, _, z0, z1 = dims("drum")
     length = z1 - z0
-    speed = rng.uniform(2.0, 5.0) * rng.choice([-1.0, 1.0])
+    # 4-10 rad/s spans the regimes: a pool sloshing against the rising wall at the low end, the liquid
+    # carried round with the wall at the high end (omega^2 r passes g near 11.8 rad/s for r = 7 cm,
+    # but a no-slip wall already drags it up earlier).
+    speed = rng.uniform(4.0, 10.0) * rng.choice([-1.0, 1.0])
     drum = ObjectConfig(name="drum", mesh="drum", kinematic=True, position=(0.0, length / 2, rad + 0.02),
                         rotation=(np.pi / 2, 0.0, 0.0),
                         motion={"type": "spin", "axis": [0.0, 0.0, 1.0], "speed": float(speed), "ramp": 60})
     return SceneConfig(name="cement_mixer", objects=(floor(), drum), liquid=(FillConfig("drum", count(1000, spacing)),),
-                       frames=frames, info={"family": "cement_mixer", "spin": float(speed)})
+                       frames=frames, wall_friction=1.0, viscosity=0.1,
+                       info={"family": "cement_mixer", "spin": float(speed)})
 
 
 def generate_config(name: str, seed: int, episode: int, spacing: float = REFERENCE_SPACING) -> SceneConfig:

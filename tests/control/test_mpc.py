@@ -119,3 +119,44 @@ def test_closed_loop_replans_from_the_plant_state():
     assert np.allclose(calls[-1][0], res.jug_poses[-1])  # the plant saw the jug poses the result reports
     model = open_loop(sim, hist, poses, 0, res.jug_poses)
     assert model.shape == res.positions.shape and not np.allclose(model[-1], res.positions[-1])
+
+
+def test_calibration_gain_uses_recent_segments_and_its_range():
+    from fluidmanip.control.mpc import calibration_gain
+
+    pred, meas = [0.0, 0.1, 0.1, 0.1], [0.0, 0.1, 0.3, 0.3]
+    assert np.isclose(calibration_gain(pred, meas, 0, 0.2, 5.0), 0.7 / 0.3)
+    assert np.isclose(calibration_gain(pred, meas, 2, 0.2, 5.0), 3.0)  # the last two segments only
+    assert calibration_gain(pred, meas, 2, 0.2, 2.0) == 2.0
+    assert calibration_gain([0.0], [0.0], 3, 0.2, 5.0) == 1.0  # nothing to calibrate on yet
+
+
+def test_switch_is_scheduled_inside_a_segment():
+    """The plant's fill rises 0.05 per frame; the model forecasts no further outflow. Target 0.3 with
+    4-frame segments: after one segment (fill 0.2) the measured flow closes the gap in 2 frames."""
+    from fluidmanip.control.mpc import run_mpc
+
+    sim, hist, pose_hist, pose0, task = setup()
+    frames = 12
+    poses = pose0.expand(frames + 5, 1, 7).clone().numpy()
+
+    def run(split):
+        table, last = {}, [0.0]
+
+        def plant(control):
+            k = len(table) + 1
+            x = hist[-1].numpy() + 0.001 * k
+            table[x.tobytes()] = 0.05 * k
+            return x
+
+        def fill(x):  # the plant's fill for its states; for the model's forecasts, "nothing more flows"
+            last[0] = table.get(x.tobytes(), last[0])
+            return last[0]
+
+        settings = MPCSettings(horizon=4, replan=4, iterations=1, outflow_horizon=2, split_switch=split)
+        return run_mpc(sim, hist, poses, task, frames, fill, settings, plant=plant)
+
+    split, plain = run(True), run(False)
+    assert split.stage_switch == 6 and np.isclose(split.fill_model[6], 0.3)
+    assert plain.stage_switch == 8
+    assert split.positions.shape == (frames + 1, 60, 3)

@@ -19,7 +19,11 @@ def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
                      "--episodes", "1", "--frames", "10", "--speeds", "1", "4"]) == 0
     res = json.loads((tmp_path / "tn" / "tunnelling.json").read_text())
     assert set(res) == {"ground truth", "tiny", "tiny + projection"} and set(res["tiny"]) == {"1.0", "4.0"}
-    assert (tmp_path / "tn" / "tunnelling_crossings.png").exists()
+    assert set(res["tiny"]["4.0"]) == {"crossings", "crossed", "wall_leaks", "floor_leaks", "leaks"}
+    for who in res.values():
+        for r in who.values():
+            assert r["crossings"] <= r["crossed"] + 1e-12 and r["leaks"] <= r["wall_leaks"] + r["floor_leaks"] + 1e-12
+    assert (tmp_path / "tn" / "tunnelling_crossings.png").exists() and (tmp_path / "tn" / "tunnelling_leaks.png").exists()
 
 
 def test_two_jugs_alone_and_together(tiny_dataset, tmp_path):
