@@ -123,6 +123,29 @@ def _same_settings(path: Path, meta: dict) -> None:
                         "use another --out or delete it")
 
 
+def _stale(paths: list[Path], source: dict, seed: int, spacing: float, frames: int | None) -> list[int]:
+    """Episodes in ``paths`` whose stored scene config is not what the source generates now (a changed family)."""
+    import h5py
+    import yaml
+
+    from fluidmanip.scenes.config import scene_config_from_dict
+
+    # Compared as parsed configs, so fields added to SceneConfig since (at their defaults) do not count.
+    def norm(text: str) -> dict:
+        return to_dict(scene_config_from_dict(yaml.safe_load(text)))
+
+    bad = []
+    for path in paths:
+        with h5py.File(path, "r") as f:
+            for name, g in f.get("episodes", {}).items():
+                stored = g.attrs.get("config")
+                stored = stored.decode() if isinstance(stored, bytes) else stored
+                index = int(g.attrs.get("episode", name))
+                if stored is not None and norm(stored) != to_dict(episode_config(source, seed, index, spacing, frames)):
+                    bad.append(index)
+    return sorted(bad)
+
+
 def _present(out: Path, parts: Path, meta: dict) -> set[int]:
     done: set[int] = set()
     if out.exists():
@@ -190,6 +213,12 @@ def generate(scene: str, episodes: int, seed: int, out: str | Path, device: str 
     out.parent.mkdir(parents=True, exist_ok=True)
     parts = out.with_name(out.name + ".parts")
     done = _present(out, parts, meta)
+    stale = _stale(([out] if out.exists() else []) + (sorted(parts.glob("episode_*.h5")) if parts.is_dir() else []),
+                   source, seed, params.spacing, frames) if done else []
+    if stale:
+        raise DataError(f"{out}: episodes {stale[:5]}{' ...' if len(stale) > 5 else ''} were generated from another version "
+                        f"of scene '{source['name']}' (their scene configs differ from what it generates now); "
+                        "delete the file (and its .parts folder) or use another --out")
     todo = [i for i in range(episodes) if i % n == k and i not in done]
     parts.mkdir(exist_ok=True)
     stats = []

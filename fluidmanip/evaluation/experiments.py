@@ -27,6 +27,21 @@ def _s(x) -> str:
     return x.decode() if isinstance(x, bytes) else str(x)
 
 
+def _own_data(scene: str, episodes: int, seed: int, path: Path, frames: int | None = None) -> None:
+    """Generate an experiment's own ground truth; a file left by an older version of the scene is redone."""
+    import shutil
+
+    from fluidmanip.data.generate import generate
+    from fluidmanip.errors import DataError
+
+    try:
+        generate(scene, episodes, seed, path, frames=frames, progress=False)
+    except DataError:
+        path.unlink(missing_ok=True)
+        shutil.rmtree(path.with_name(path.name + ".parts"), ignore_errors=True)
+        generate(scene, episodes, seed, path, frames=frames, progress=False)
+
+
 def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, projected: bool | None = None,
               frames: int | None = None) -> dict[str, Path]:
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
@@ -52,13 +67,12 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
     """
     import h5py
 
-    from fluidmanip.data.generate import generate
     from fluidmanip.evaluation.rotation import angular_velocity_curve
     from fluidmanip.viz.render import plot_curves
 
     out.mkdir(parents=True, exist_ok=True)
     data = out / "cement_mixer.h5"
-    generate("cement_mixer", episodes, seed, data, frames=frames, progress=False)
+    _own_data("cement_mixer", episodes, seed, data, frames=frames)
     rolls = _rollouts(checkpoints, data, out, "cement", projected)
     curves: dict[str, list] = {}
     for label, path in {"ground truth": None, **rolls}.items():
@@ -77,10 +91,18 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
                     verts = np.stack([P.apply(p, v) for p in poses])
                     curves.setdefault("drum", []).append(angular_velocity_curve(verts, center, axes, dt=1.0 / 60.0))
     mean = {k: np.mean(np.stack(c), 0) for k, c in curves.items()}
-    plot_curves(out / "cement_mixer_angular_velocity.png", mean, xlabel="frame", ylabel="angular velocity about the drum axis (rad/s)",
-                title="cement mixer: liquid rotation")
-    result = {k: {"mean_rad_s": float(np.mean(v[60:])) if len(v) > 60 else float(np.mean(v)), "curve": v.tolist()}
-              for k, v in mean.items()}
+    spins = [float(c[-1]) for c in curves["drum"]]  # each episode's drum rate once spun up
+    shown = {f"{k}, drum {w:+.1f} rad/s": c[i] for k, c in curves.items() for i, w in enumerate(spins)}
+    plot_curves(out / "cement_mixer_angular_velocity.png", shown, xlabel="frame",
+                ylabel="angular velocity about the drum axis (rad/s)", title="cement mixer: liquid rotation per episode")
+    after = slice(60, None) if len(mean["drum"]) > 60 else slice(None)  # past the 60-frame spin-up ramp
+    result = {}
+    for k, v in mean.items():
+        per_ep = [float(np.mean(c[after])) for c in curves[k]]
+        # RMS gap to the ground-truth curve of the same episode after the spin-up, averaged over episodes.
+        gap = [float(np.sqrt(np.mean((c[after] - g[after]) ** 2))) for c, g in zip(curves[k], curves["ground truth"])]
+        result[k] = {"mean_rad_s": float(np.mean(v[after])), "episodes_rad_s": per_ep, "drum_rad_s": spins,
+                     "rms_gap_to_ground_truth_rad_s": float(np.mean(gap)), "curve": v.tolist()}
     (out / "cement_mixer.json").write_text(json.dumps(result, indent=1))
     return result
 
@@ -97,7 +119,6 @@ TUNNELLING_MEASURES = {
 
 def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8.0), episodes: int = 2, seed: int = 2,
                frames: int | None = 200) -> dict:
-    from fluidmanip.data.generate import generate
     from fluidmanip.evaluation.evaluate import evaluate_file
     from fluidmanip.scenes.catalog import generate_config
     from fluidmanip.viz.render import plot_curves
@@ -117,7 +138,7 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
             objs = (*cfg.objects[:-1], replace(jug, motion=motion))
             cfg = replace(cfg, objects=objs, frames=frames or cfg.frames)
             (scene_dir / f"episode{i}.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-            generate(str(scene_dir / f"episode{i}.yaml"), 1, seed, scene_dir / f"episode{i}.h5", progress=False)
+            _own_data(str(scene_dir / f"episode{i}.yaml"), 1, seed, scene_dir / f"episode{i}.h5")
         for i in range(episodes):
             data = scene_dir / f"episode{i}.h5"
             for projected in (False, True):
@@ -153,7 +174,6 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
     """
     import h5py
 
-    from fluidmanip.data.generate import generate
     from fluidmanip.evaluation.evaluate import evaluate_file
     from fluidmanip.scenes.catalog import generate_config
     from fluidmanip.scenes.config import solo_configs
@@ -171,7 +191,7 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
         stem = label.replace(" ", "_")
         (out / f"{stem}.yaml").write_text(yaml.safe_dump(to_dict(scene), sort_keys=False))
         data = out / f"{stem}.h5"
-        generate(str(out / f"{stem}.yaml"), 1, seed, data, progress=False)
+        _own_data(str(out / f"{stem}.yaml"), 1, seed, data)
         roll = _rollouts({"learned": Path(checkpoint)}, data, out, stem)["learned"]
         r = evaluate_file(roll)["episodes"][0]
         result[label] = {"chamfer_mm": r["chamfer_mm"], "particles": r.get("particles")}

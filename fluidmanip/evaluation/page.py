@@ -51,9 +51,17 @@ def _cement(root: Path) -> list[str]:
     res = _read(root / "cement_mixer" / "cement_mixer.json")
     if res is None:
         return ["(missing: run `fluidmanip experiment cement-mixer`)"]
-    lines = ["Mean angular velocity of the liquid about the drum axis after the 60-frame spin-up "
-             "(`cement_mixer/cement_mixer_angular_velocity.png`):", "", "| who | rad/s |", "|---|---|"]
-    lines += [f"| {k} | {v['mean_rad_s']:.3f} |" for k, v in res.items()]
+    spins = next(iter(res.values())).get("drum_rad_s", [])
+    lines = ["Angular velocity of the liquid about the drum axis after the 60-frame spin-up, mean over episodes, per "
+             "episode, and the RMS gap to the ground-truth curve of the same episode "
+             "(`cement_mixer/cement_mixer_angular_velocity.png`):", "",
+             "| who | mean rad/s | " + " | ".join(f"drum {w:+.1f} rad/s" for w in spins) + " | RMS gap to ground truth |",
+             "|---|---|" + "---|" * len(spins) + "---|"]
+    for k, v in res.items():
+        eps = v.get("episodes_rad_s", [float("nan")] * len(spins))
+        gap = v.get("rms_gap_to_ground_truth_rad_s")
+        lines.append(f"| {k} | {v['mean_rad_s']:.3f} | " + " | ".join(f"{e:.3f}" for e in eps) + " | "
+                     + ("" if gap is None else f"{gap:.3f}") + " |")
     return lines
 
 
@@ -91,6 +99,11 @@ def _pours(root: Path) -> tuple[list[str], dict]:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
         if r.get("closed_loop") and r.get("predict_outflow", True) and r.get("settings", {}).get("calibrate"):
             rule = "predicted outflow, calibrated on the measured flow"
+        st = r.get("settings", {})
+        if r.get("closed_loop") and st.get("calibrate") and "gain_window" in st:
+            rule += f" (last {st['gain_window'] or 'all'} segments, gain ≤ {st['gain_range'][1]:g})"
+        if r.get("predict_outflow", True) and st.get("split_switch"):
+            rule += "; switch inside a segment"
         if r.get("settings", {}).get("tilt_weight", 1.0) == 0.0:
             rule += "; the paper's stage-1 cost alone"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"

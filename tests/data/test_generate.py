@@ -75,6 +75,33 @@ def test_scene_viscosity_reaches_the_solver(tmp_path, scene_file):
     assert not np.array_equal(ea.positions, eb.positions)
 
 
+def test_scene_wall_friction_reaches_the_solver(tmp_path, scene_file):
+    cfg = yaml.safe_load(scene_file.read_text())
+    cfg["wall_friction"] = 1.0
+    sticky = tmp_path / "sticky.yaml"
+    sticky.write_text(yaml.safe_dump(cfg))
+    G.generate(str(sticky), 1, 3, tmp_path / "sticky.h5", progress=False)
+    G.generate(str(scene_file), 1, 3, tmp_path / "slip.h5", progress=False)
+    with E.EpisodeFile(tmp_path / "sticky.h5") as a, E.EpisodeFile(tmp_path / "slip.h5") as b:
+        ea, eb = a.load(0), b.load(0)
+    assert ea.attrs["friction"] == pytest.approx(1.0) and eb.attrs["friction"] == pytest.approx(0.1)
+    assert not np.array_equal(ea.positions, eb.positions)
+
+
+def test_episodes_of_a_changed_family_are_not_resumed(tmp_path, monkeypatch):
+    import dataclasses
+
+    from fluidmanip.scenes import catalog
+
+    out = tmp_path / "t.h5"
+    G.generate("translation", 1, 0, out, frames=2, progress=False)
+    assert G.generate("translation", 1, 0, out, frames=2, progress=False)["simulated"] == 0
+    original = catalog.generate_config
+    monkeypatch.setattr(catalog, "generate_config", lambda *a, **k: dataclasses.replace(original(*a, **k), viscosity=0.3))
+    with pytest.raises(DataError, match="another version of scene 'translation'"):
+        G.generate("translation", 2, 0, out, frames=2, progress=False)
+
+
 def test_interrupted_run_resumes(tmp_path, scene_file, monkeypatch):
     out = tmp_path / "r.h5"
     real = G.simulate_episode

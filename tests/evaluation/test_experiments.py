@@ -15,6 +15,8 @@ def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
     res = json.loads((tmp_path / "cm" / "cement_mixer.json").read_text())
     assert set(res) == {"ground truth", "drum", "tiny"} and len(res["drum"]["curve"]) == 9
     assert abs(res["drum"]["curve"][-1]) > 0.01  # the drum is spinning up
+    assert res["ground truth"]["rms_gap_to_ground_truth_rad_s"] == 0.0 and len(res["tiny"]["episodes_rad_s"]) == 1
+    assert res["tiny"]["drum_rad_s"] == [res["drum"]["curve"][-1]]
     assert cli.main(["experiment", "tunnelling", "--checkpoints", f"tiny={ck}", "--out", str(tmp_path / "tn"),
                      "--episodes", "1", "--frames", "10", "--speeds", "1", "4"]) == 0
     res = json.loads((tmp_path / "tn" / "tunnelling.json").read_text())
