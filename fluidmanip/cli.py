@@ -248,7 +248,7 @@ def cmd_report(args) -> int:
 
     if not args.root.is_dir():
         raise FluidmanipError(f"{args.root} is not a folder; give the folder the manipulation commands wrote into")
-    print(manipulation_page(args.root))
+    print(manipulation_page(args.root, figure_runs=args.figure_runs))
     return 0
 
 
@@ -384,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="assemble a results page from result files")
     rp.add_argument("which", choices=["manipulation"])
     rp.add_argument("--root", type=Path, default=Path("results/manipulation"))
+    rp.add_argument("--figure-runs", default="*", help="glob over ROOT/pour/ run folders drawn in the trajectory figure")
     rp.set_defaults(func=cmd_report)
 
     x = sub.add_parser("experiment", help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")

@@ -25,10 +25,11 @@ model forecasts that segment from the same measured start, and the predicted rem
 scaled by the measured / forecast ratio of the flow over the last few segments (``calibrate``,
 ``gain_window``; the model's bias changes as the stream develops, so recent segments say more).
 
-Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour one segment can
-add a fifth of the cup. So when the forecast says "not yet" but the flow measured over the last
-segment would close the gap within the next one, the switch is scheduled inside that segment, at
-the frame where the gap is expected to close, and the plan is cut there.
+Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour, waiting one more
+segment before returning can add a fifth of the cup. So when the forecast says "not yet" but at the
+rate it grew since the previous replanning (or at least the rate the fill itself rose) it would
+reach the target within the next segment, the switch is scheduled inside that segment, at the frame
+where the forecast is expected to reach it, and the plan is cut there.
 """
 
 from __future__ import annotations
@@ -193,6 +194,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
     stage, switch = 1, None
     seg_pred, seg_meas = [], []  # fill increase per applied segment: the model's one-segment forecast, measured
     switch_in = None  # frames of the current plan still to apply before stage 2 starts
+    prev_forecast = None  # (frame, forecast final fill) at the previous replanning
     out_pos, out_theta, out_fill = [hist[-1].detach().cpu().numpy()], [0.0], [float(fill_fn(hist[-1].detach().cpu().numpy()))]
     log = []
     bar = None
@@ -228,14 +230,19 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
                 ready = not calibrated or sum(seg_meas) > 0.0
                 final = now + gain * (fill_fn(x_end.cpu().numpy()) - now)
-                # Fill gained per frame over the last segment: what waiting one more frame roughly adds.
+                # What waiting one more frame adds to the final fill: the forecast's growth per frame since the
+                # previous replanning, and at least the fill's own rise per frame over the last segment.
                 last = len(out_fill) - 1 - min(settings.replan, len(out_fill) - 1)
                 flow_rate = (out_fill[-1] - out_fill[last]) / max(len(out_fill) - 1 - last, 1)
+                growth = flow_rate
+                if prev_forecast is not None and f0 > prev_forecast[0]:
+                    growth = max(growth, (final - prev_forecast[1]) / (f0 - prev_forecast[0]))
+                prev_forecast = (f0, final)
                 if ready and final >= task.fill:
                     stage, switch = 2, f0
-                elif ready and settings.split_switch and flow_rate > 0.0 and final + settings.replan * flow_rate > task.fill:
-                    switch_in = max(int(np.ceil((task.fill - final) / flow_rate)), 1)
-                diag = {"gain": gain, "forecast_final": float(final), "flow_rate": float(flow_rate)}
+                elif ready and settings.split_switch and growth > 0.0 and final + settings.replan * growth > task.fill:
+                    switch_in = max(int(np.ceil((task.fill - final) / growth)), 1)
+                diag = {"gain": gain, "forecast_final": float(final), "growth": float(growth)}
         alpha = alpha.detach().requires_grad_(True)
         opt = torch.optim.Adam([alpha], lr=settings.lr)
         for _ in range(settings.iterations):
@@ -243,7 +250,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             opt.zero_grad()
             cost.backward()
             opt.step()
-        entry = {"frame": f0, "stage": stage, "cost": float(cost)}
+        entry = {"frame": f0, "stage": stage, "cost": float(cost.detach())}
         log.append({**entry, **diag})
         k = min(settings.replan, frames - f0, switch_in or settings.replan)
         with torch.no_grad():

@@ -101,6 +101,7 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
         "checkpoint": str(checkpoint),
         "predict_outflow": (settings or MPCSettings()).predict_outflow,
         "settings": asdict(settings or MPCSettings()),
+        "plans": result.log,  # per replanning: frame, stage, cost and the switch forecast (gain, forecast final fill, growth)
     }
     np.savez(out / "controls.npz", jug_poses=result.jug_poses, angles=result.angles, fill_model=model_fill,
              fill_ground_truth=gt_fill)

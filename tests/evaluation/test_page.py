@@ -36,3 +36,16 @@ def test_page_collects_every_part(tmp_path):
     assert "| 0.50 | 1 | closed (replans from the ground truth) | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
     assert (root / "mpc_pours.png").stat().st_size > 5000
     assert cli.main(["report", "manipulation", "--root", str(tmp_path / "nothing")]) == 2
+
+
+def test_trajectory_figure_draws_only_the_chosen_runs(tmp_path):
+    from fluidmanip.evaluation.page import _pours
+
+    for name in ("closed-seed1-0.10", "target-0.10"):
+        d = tmp_path / "pour" / name
+        d.mkdir(parents=True)
+        (d / "report.json").write_text(json.dumps({"target": 0.1, "fill_model": 0.1, "fill_ground_truth": 0.1}))
+        np.savez(d / "controls.npz", fill_model=np.zeros(3), fill_ground_truth=np.zeros(3), angles=np.zeros(3))
+    lines, curves = _pours(tmp_path, "closed-seed1-*")
+    assert list(curves) == ["closed-seed1-0.10"] and sum("| 0.10 |" in line for line in lines) == 2
+    assert cli.main(["report", "manipulation", "--root", str(tmp_path), "--figure-runs", "closed-seed1-*"]) == 0
