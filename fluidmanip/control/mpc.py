@@ -24,6 +24,8 @@ outflow forecasts are also checked against what the plant did: after every appli
 model forecasts that segment from the same measured start, and the predicted remaining outflow is
 scaled by the measured / forecast ratio of the flow over the last few segments (``calibrate``,
 ``gain_window``; the model's bias changes as the stream develops, so recent segments say more).
+Forecasts count arrivals in the cup (``in_cup_fn``) rather than the cup's predicted content: the
+learned model lets liquid already in the cup jitter out over its rim, which the plant does not.
 
 Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour, waiting one more
 segment before returning can add a fifth of the cup. So when the forecast says "not yet" but at the
@@ -166,7 +168,8 @@ def _window(poses: torch.Tensor, start: int, length: int) -> torch.Tensor:
 
 
 def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, frames: int, fill_fn,
-            settings: MPCSettings | None = None, progress: bool = False, plant=None) -> MPCResult:
+            settings: MPCSettings | None = None, progress: bool = False, plant=None, in_cup_fn=None,
+            particle_fill: float | None = None) -> MPCResult:
     """Plan and apply ``frames`` frames of jug accelerations.
 
     Without ``plant`` the plan is applied to the learned model itself (the paper's setting: the
@@ -179,9 +182,21 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
         hist0: ``[H + 1, N, 3]`` initial position history (the liquid at rest in the upright jug).
         poses: ``[frames + H, Q, 7]`` poses of every object over time (the jug's entries are replaced).
         fill_fn: positions ``[N, 3]`` (numpy) -> fill fraction of the cup.
+        in_cup_fn, particle_fill: positions ``[N, 3]`` -> ``[N]`` bool in the cup, and the fill one particle
+            adds. With them, forecasts count only arrivals (particles outside the cup at the start and inside
+            at the end): the learned model lets some of the liquid already in the cup jitter out over its
+            rim, which would otherwise read as negative outflow and delay the switch.
     """
     settings = settings or MPCSettings()
     dev, dt = sim.device, sim.dtype
+
+    def gained(x_start: torch.Tensor, x_end: torch.Tensor) -> float:
+        """Fill added between two states of a forecast."""
+        a, b = x_start.detach().cpu().numpy(), x_end.detach().cpu().numpy()
+        if in_cup_fn is None:
+            return float(fill_fn(b)) - float(fill_fn(a))
+        return float(particle_fill) * float(np.sum(~in_cup_fn(a) & in_cup_fn(b)))
+
     h = hist0.shape[0] - 1
     poses_t = torch.as_tensor(poses, dtype=dt, device=dev)
     pose0 = poses_t[h - 1, task.jug].clone()
@@ -229,7 +244,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 gain = calibration_gain(seg_pred, seg_meas, settings.gain_window, *settings.gain_range) if calibrated else 1.0
                 # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
                 ready = not calibrated or sum(seg_meas) > 0.0
-                final = now + gain * (fill_fn(x_end.cpu().numpy()) - now)
+                final = now + gain * gained(hist[-1], x_end)
                 # What waiting one more frame adds to the final fill: the forecast's growth per frame since the
                 # previous replanning, and at least the fill's own rise per frame over the last segment.
                 last = len(out_fill) - 1 - min(settings.replan, len(out_fill) - 1)
@@ -257,6 +272,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             th, om = integrate_angles(alpha, theta, omega, settings.max_angle, rate_limit(settings, stage))
             jug = tilt_poses(pose0, task, th)
             seg_hist, seg_pose, seg_fill, seg_controls = hist, pose_hist, out_fill[-1], []
+            seg_start = hist[-1]
             for t in range(k):
                 control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
                 if plant is None:
@@ -272,7 +288,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                 # What would the model have forecast for this segment from the same measured start?
                 for control in seg_controls:
                     seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
-                seg_pred.append(max(float(fill_fn(seg_hist[-1].cpu().numpy())) - seg_fill, 0.0))
+                seg_pred.append(max(gained(seg_start, seg_hist[-1]), 0.0))
                 seg_meas.append(max(out_fill[-1] - seg_fill, 0.0))
             theta, omega = th[k - 1], om[k - 1]
             if float(theta) >= settings.max_angle or float(theta) <= -0.2:

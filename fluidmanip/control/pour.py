@@ -43,7 +43,7 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
     for comparison.
     """
     from fluidmanip.checkpoint import simulator_from_checkpoint
-    from fluidmanip.control.fill import cavity_volume, fill_fraction
+    from fluidmanip.control.fill import cavity_volume, fill_fraction, in_cup
     from fluidmanip.control.mpc import MPCSettings, PourTask, open_loop, run_mpc
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.graph.build import HISTORY
@@ -75,7 +75,9 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
             holder[0] = gt.step(holder[0], control)
             return np.array(holder[0].positions, copy=True)
 
-    result = run_mpc(sim, hist0, scene.poses, task, frames, fill_fn, settings or MPCSettings(), progress=True, plant=plant)
+    in_cup_fn = lambda x: in_cup(cup, scene.poses[0, cup_i], x)  # noqa: E731
+    result = run_mpc(sim, hist0, scene.poses, task, frames, fill_fn, settings or MPCSettings(), progress=True, plant=plant,
+                     in_cup_fn=in_cup_fn, particle_fill=spacing**3 / cavity)
     jug_traj = np.concatenate([np.repeat(result.jug_poses[:1], HISTORY, 0), result.jug_poses], 0)
     objects = list(cfg.objects)
     objects[jug_i] = ObjectConfig(**{**objects[jug_i].__dict__, "motion": {"type": "trajectory", "poses": jug_traj.tolist()}})

@@ -132,31 +132,59 @@ def test_calibration_gain_uses_recent_segments_and_its_range():
 
 
 def test_switch_is_scheduled_inside_a_segment():
-    """The plant's fill rises 0.05 per frame; the model forecasts no further outflow. Target 0.3 with
-    4-frame segments: after one segment (fill 0.2) the measured flow closes the gap in 2 frames."""
+    """The plant moves 5 of the 60 particles into the cup per frame (fill +1/12 per frame); the model
+    forecasts no arrivals. Target 0.45 with 4-frame segments: after one segment (fill 1/3) the measured
+    flow closes the gap in 2 frames, so the switch comes at frame 6 rather than at the next replanning (8)."""
     from fluidmanip.control.mpc import run_mpc
 
     sim, hist, pose_hist, pose0, task = setup()
-    frames = 12
+    frames, n = 12, hist.shape[1]
     poses = pose0.expand(frames + 5, 1, 7).clone().numpy()
+    task = task.__class__(**{**task.__dict__, "fill": 0.45})
+
+    def in_cup(x):
+        return x[:, 2] > 5.0
 
     def run(split):
-        table, last = {}, [0.0]
+        calls = []
 
         def plant(control):
-            k = len(table) + 1
-            x = hist[-1].numpy() + 0.001 * k
-            table[x.tobytes()] = 0.05 * k
+            calls.append(1)
+            x = hist[-1].numpy().copy()
+            x[: 5 * len(calls), 2] += 10.0
             return x
 
-        def fill(x):  # the plant's fill for its states; for the model's forecasts, "nothing more flows"
-            last[0] = table.get(x.tobytes(), last[0])
-            return last[0]
-
         settings = MPCSettings(horizon=4, replan=4, iterations=1, outflow_horizon=2, split_switch=split)
-        return run_mpc(sim, hist, poses, task, frames, fill, settings, plant=plant)
+        return run_mpc(sim, hist, poses, task, frames, lambda x: float(in_cup(x).mean()), settings, plant=plant,
+                       in_cup_fn=in_cup, particle_fill=1.0 / n)
 
     split, plain = run(True), run(False)
-    assert split.stage_switch == 6 and np.isclose(split.fill_model[6], 0.3)
+    assert split.stage_switch == 6 and np.isclose(split.fill_model[6], 0.5)
     assert plain.stage_switch == 8
     assert split.positions.shape == (frames + 1, 60, 3)
+
+
+def test_forecasts_count_only_arrivals_in_the_cup():
+    """A model that lets liquid already in the cup out over the rim must not read that as negative outflow.
+    Here the "cup" holds the first half of the particles exactly where they are: the model moves every
+    particle a little, so its forecasts lose all of them, but none arrives."""
+    from fluidmanip.control.mpc import run_mpc
+
+    sim, hist, pose_hist, pose0, task = setup()
+    frames, n = 4, hist.shape[1]
+    poses = pose0.expand(frames + 5, 1, 7).clone().numpy()
+    start = hist[-1].numpy()
+
+    def in_cup(x):
+        return (np.abs(x - start).max(1) < 1e-12) & (np.arange(n) < n // 2)
+
+    fill = lambda x: float(in_cup(x).mean())  # noqa: E731
+    settings = MPCSettings(horizon=2, replan=2, iterations=1, outflow_horizon=1, split_switch=False)
+    task = task.__class__(**{**task.__dict__, "fill": 0.9})
+
+    def forecasts(**kw):
+        res = run_mpc(sim, hist, poses, task, frames, fill, settings, plant=lambda c: start.copy(), **kw)
+        return [p["forecast_final"] for p in res.log if "forecast_final" in p]
+
+    assert np.allclose(forecasts(in_cup_fn=in_cup, particle_fill=1.0 / n), 0.5)  # the measured fill, nothing more
+    assert np.allclose(forecasts(), 0.0)  # counted by fill alone, the forecast loses the cup's content

@@ -73,6 +73,7 @@ frames: 120
 dt: 0.016666666666666666
 settle_frames: 40
 viscosity: null
+wall_friction: null
 info:
   family: rotation
   pour: true
