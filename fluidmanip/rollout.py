@@ -65,9 +65,30 @@ def rollout(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, fra
     return out, ms
 
 
+def one_step(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None) -> np.ndarray:
+    """Teacher-forced predictions ``[T, N, 3]``: frame t is one learned step from the true frames t-H-1 .. t-1
+    (the first H + 1 frames copied). What a single step does to a true state, free of rollout drift.
+
+    ``sim`` must already hold the episode's meshes.
+    """
+    frames = min(frames or len(positions), len(positions))
+    out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
+    out[:HISTORY + 1] = positions[:HISTORY + 1]
+    with torch.no_grad():
+        for t in range(HISTORY + 1, frames):
+            hist = torch.as_tensor(positions[t - HISTORY - 1:t], dtype=sim.dtype, device=sim.device)
+            state = sim.init_from(hist, torch.as_tensor(poses[t - HISTORY:t], dtype=sim.dtype, device=sim.device), t - 1)
+            out[t] = sim.step(state, poses[t]).positions.cpu().numpy()
+    return out
+
+
 def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
-                 episodes: list[int] | None = None, frames: int | None = None, progress: bool = True) -> Path:
-    """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically."""
+                 episodes: list[int] | None = None, frames: int | None = None, progress: bool = True,
+                 teacher_forced: bool = False) -> Path:
+    """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically.
+
+    ``teacher_forced``: write one-step predictions from the true states (:func:`one_step`) instead of a rollout.
+    """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
@@ -87,7 +108,10 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
                 ep = ef.load(name)
                 sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
                                [o.plane for o in ep.objects])
-                pred, ms = rollout(sim, ep.positions, ep.poses, frames)
+                if teacher_forced:
+                    pred, ms = one_step(sim, ep.positions, ep.poses, frames), float("nan")
+                else:
+                    pred, ms = rollout(sim, ep.positions, ep.poses, frames)
                 n = len(pred)
                 E.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,
                                 {k: v for k, v in ep.attrs.items() if k in ("seed", "config", "scene")})
@@ -96,6 +120,7 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
                 g.attrs["model"] = model_name
                 g.attrs["checkpoint"] = checkpoint
                 g.attrs["ms_per_step"] = ms
+                g.attrs["teacher_forced"] = teacher_forced
         os.replace(tmp, out)
     finally:
         if tmp.exists():

@@ -15,13 +15,19 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation.metrics import chamfer_curve, crossed_walls, inside_solids, position_mse
+from fluidmanip.evaluation.metrics import chamfer_curve, crossed_between, crossed_walls, inside_solids, position_mse
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
 
 
 def _str(x) -> str:
     return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def _finite_mean(values) -> float:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
 
 
 def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
@@ -50,6 +56,17 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
                 planes = [bool(p) for p in g.attrs["object_plane"]]
                 bodies = [None if p else BodyMesh(f["meshes"][m]["vertices"][()], f["meshes"][m]["faces"][()])
                           for m, p in zip(names, planes)]
+                if bool(g.attrs.get("teacher_forced", False)):
+                    # One learned step from each true state: tunnelling by that step alone, free of rollout drift.
+                    nxt = slice(HISTORY + 1, len(true))
+                    for key, x in (("predicted", pred), ("ground_truth", true)):
+                        crossed = crossed_between(true[HISTORY:-1], x[nxt], poses[HISTORY:-1], poses[nxt], bodies)
+                        walls, floors = inside_solids(x[nxt], poses[nxt], bodies, planes)
+                        row[f"step_crossings_{key}"] = float(crossed.mean()) if crossed.size else 0.0
+                        row[f"step_wall_inside_{key}"] = float(walls.mean()) if walls.size else 0.0
+                        row[f"step_below_floor_{key}"] = float(floors.mean()) if floors.size else 0.0
+                    rows.append(row)
+                    continue
                 last = slice(len(true) - 1, len(true))
                 for key, x in (("predicted", pred), ("ground_truth", true)):
                     walls, floors = inside_solids(x[last], poses[last], bodies, planes)
@@ -68,7 +85,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
         "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
         "chamfer_mm_mean": float(np.nanmean(scores)),
         "chamfer_mm_std": float(np.nanstd(scores)),
-        "ms_per_step_mean": float(np.nanmean([r["ms_per_step"] for r in rows])),
+        "ms_per_step_mean": _finite_mean([r["ms_per_step"] for r in rows]),  # NaN for teacher-forced files (untimed)
         "episodes": rows,
     }
 

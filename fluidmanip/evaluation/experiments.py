@@ -3,9 +3,12 @@
 * ``cement_mixer``: liquid in a closed drum spinning about its horizontal axis. The liquid's angular
   velocity about the drum axis over time, in the ground truth and in each model's rollout (the
   paper's features cannot see tangential surface motion; ``surface_velocity`` models can).
-* ``tunnelling``: the Vase jug tilted at multiples of the training speed; per speed, the fraction of
-  particles per step that cross a wall and the fraction inside walls at the end, for the ground
-  truth and for each model with and without the crossing projection.
+* ``tunnelling``: the Vase jug tilted at multiples of the training speed; per speed, for the ground
+  truth and for each model with and without the crossing projection: along the rollout, the fraction
+  of particles per step that cross a wall, that crossed one at least once, and inside walls or below
+  the floor at the end; and for one learned step from every true state (teacher forced), the
+  fraction whose step enters or jumps a wall. The one-step measure isolates the jump over particles
+  by a fast wall from a rollout's slow drift into walls (an under-trained model sinks at any speed).
 
 Both write JSON and a PNG; every stage reads and writes files (episodes, rollouts).
 """
@@ -43,7 +46,7 @@ def _own_data(scene: str, episodes: int, seed: int, path: Path, frames: int | No
 
 
 def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, projected: bool | None = None,
-              frames: int | None = None) -> dict[str, Path]:
+              frames: int | None = None, teacher_forced: bool = False) -> dict[str, Path]:
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
     from fluidmanip.rollout import rollout_file
 
@@ -55,7 +58,7 @@ def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, pro
         sim, _ = simulator_from_checkpoint(ckpt, **over)
         label = name if projected is None else f"{name}{' + projection' if projected else ''}"
         paths[label] = rollout_file(sim, data, out / f"{tag}-{label.replace(' + ', '_')}.h5", checkpoint=str(ckpt), model_name=label,
-                                    frames=frames, progress=False)
+                                    frames=frames, progress=False, teacher_forced=teacher_forced)
     return paths
 
 
@@ -115,6 +118,12 @@ TUNNELLING_MEASURES = {
     "floor_leaks": "floor_leak_fraction",  # below the floor plane at the last frame
     "leaks": "leak_fraction",  # inside any solid (walls or floor) at the last frame
 }
+# The same for one learned step from every true state (teacher forced), mean over steps.
+ONE_STEP_MEASURES = {
+    "step_crossings": "step_crossings",  # particles whose step crosses a mesh wall
+    "step_inside": "step_wall_inside",  # inside a mesh solid after the step
+    "step_below_floor": "step_below_floor",  # below the floor plane after the step
+}
 
 
 def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8.0), episodes: int = 2, seed: int = 2,
@@ -142,14 +151,16 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
         for i in range(episodes):
             data = scene_dir / f"episode{i}.h5"
             for projected in (False, True):
-                for label, path in _rollouts(checkpoints, data, scene_dir, f"ep{i}", projected, frames).items():
-                    r = evaluate_file(path)["episodes"][0]
-                    for who, key in ((label, "predicted"), ("ground truth", "ground_truth")):
-                        cell = table.setdefault(who, {}).setdefault(speed, {k: [] for k in TUNNELLING_MEASURES})
-                        if who == "ground truth" and (projected or label != list(checkpoints)[0]):
-                            continue
-                        for k, field in TUNNELLING_MEASURES.items():
-                            cell[k].append(r[f"{field}_{key}"])
+                for measures, forced in ((TUNNELLING_MEASURES, False), (ONE_STEP_MEASURES, True)):
+                    tag = f"ep{i}-onestep" if forced else f"ep{i}"
+                    for label, path in _rollouts(checkpoints, data, scene_dir, tag, projected, frames, forced).items():
+                        r = evaluate_file(path)["episodes"][0]
+                        for who, key in ((label, "predicted"), ("ground truth", "ground_truth")):
+                            cell = table.setdefault(who, {}).setdefault(speed, {})
+                            if who == "ground truth" and (projected or label != list(checkpoints)[0]):
+                                continue
+                            for k, field in measures.items():
+                                cell.setdefault(k, []).append(r[f"{field}_{key}"])
     summary = {who: {str(s): {k: float(np.mean(v)) for k, v in cell.items()} for s, cell in rows.items()} for who, rows in table.items()}
     (out / "tunnelling.json").write_text(json.dumps(summary, indent=1))
     speeds_arr = np.array(speeds, dtype=float)
@@ -158,9 +169,10 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
                 x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles crossing a wall per step (fraction)",
                 title="tunnelling against rotation speed")
     plot_curves(out / "tunnelling_leaks.png",
-                {who: np.array([summary[who][str(s)]["crossed"] for s in speeds]) for who in summary},
-                x=speeds_arr, xlabel="tilt speed (x training)", ylabel="particles that crossed a wall (fraction)",
-                title="particles ending inside or behind walls")
+                {who: np.array([summary[who][str(s)]["step_crossings"] for s in speeds]) for who in summary},
+                x=speeds_arr, xlabel="tilt speed (x training)",
+                ylabel="particles per step entering or jumping a wall",
+                title="one learned step from the true state: leaks into or behind walls")
     return summary
 
 

@@ -57,9 +57,9 @@ def leak_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list, planes
     return (walls | floors).mean(1)
 
 
-def crossed_walls(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
-    """Per step and particle ``[T - 1, N]`` bools: the particle's path relative to some object (old position in
-    the old body frame to new position in the new one) crosses that object's surface: tunnelling through walls.
+def crossed_between(x0: np.ndarray, x1: np.ndarray, poses0: np.ndarray, poses1: np.ndarray, bodies: list) -> np.ndarray:
+    """``[T, N]`` bools: the path of particle i from ``x0[t, i]`` (with objects at ``poses0[t]``) to ``x1[t, i]``
+    (objects at ``poses1[t]``), taken relative to each object, crosses that object's surface.
 
     ``bodies[k]`` is a :class:`fluidmanip.geometry.query.BodyMesh`, or ``None`` to skip object k (floor planes).
     """
@@ -67,13 +67,21 @@ def crossed_walls(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.
 
     from fluidmanip.geometry.query import crossing_faces
 
-    out = np.zeros((max(len(positions) - 1, 0), positions.shape[1]), dtype=bool)
-    for t in range(len(positions) - 1):
-        x0, x1 = torch.as_tensor(positions[t]), torch.as_tensor(positions[t + 1])
+    out = np.zeros(np.shape(x0)[:2], dtype=bool)
+    for t in range(len(x0)):
+        a, b = torch.as_tensor(np.asarray(x0[t])), torch.as_tensor(np.asarray(x1[t]))
         for k, body in enumerate(bodies):
             if body is not None:
-                out[t] |= crossing_faces(body, poses[t, k], poses[t + 1, k], x0, x1).numpy() >= 0
+                out[t] |= crossing_faces(body, poses0[t, k], poses1[t, k], a, b).numpy() >= 0
     return out
+
+
+def crossed_walls(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
+    """Per step and particle ``[T - 1, N]`` bools: the particle's path relative to some object (old position in
+    the old body frame to new position in the new one) crosses that object's surface: tunnelling through walls."""
+    if len(positions) < 2:
+        return np.zeros((0, np.shape(positions)[1]), dtype=bool)
+    return crossed_between(positions[:-1], positions[1:], poses[:-1], poses[1:], bodies)
 
 
 def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:

@@ -72,17 +72,21 @@ def _tunnelling(root: Path) -> list[str]:
         return ["(missing: run `fluidmanip experiment tunnelling`)"]
     speeds = sorted({s for rows in res.values() for s in rows}, key=float)
     lines = ["Per tilt speed: particles crossing a mesh wall per step; particles that crossed one at least once over "
-             "the rollout (now inside or behind it; `tunnelling/tunnelling_leaks.png`); inside a wall and below the "
+             "the rollout (now inside or behind it); inside a wall and below the "
              "floor at the last frame (fractions of all particles; per-step curve `tunnelling/tunnelling_crossings.png`):",
-             "", "| who | speed | crossings / step | crossed a wall | inside walls at end | below floor at end |",
-             "|---|---|---|---|---|---|"]
+             "", "The last two columns are one learned step from every true state (teacher forced; "
+             "`tunnelling/tunnelling_leaks.png`): particles whose step enters or jumps a wall, and inside a wall after it.",
+             "", "| who | speed | crossings / step | crossed a wall | inside walls at end | below floor at end | "
+             "one step: enters or jumps a wall | one step: inside a wall |",
+             "|---|---|---|---|---|---|---|---|"]
     nan = float("nan")
     for who, rows in res.items():
         for sp in speeds:
             if sp in rows:
                 r = rows[sp]
                 lines.append(f"| {who} | {float(sp):g}× | {r.get('crossings', nan):.4f} | {r.get('crossed', nan):.3f} | "
-                             f"{r.get('wall_leaks', nan):.3f} | {r.get('floor_leaks', nan):.3f} |")
+                             f"{r.get('wall_leaks', nan):.3f} | {r.get('floor_leaks', nan):.3f} | "
+                             f"{r.get('step_crossings', nan):.4f} | {r.get('step_inside', nan):.4f} |")
     return lines
 
 

@@ -21,7 +21,9 @@ def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
                      "--episodes", "1", "--frames", "10", "--speeds", "1", "4"]) == 0
     res = json.loads((tmp_path / "tn" / "tunnelling.json").read_text())
     assert set(res) == {"ground truth", "tiny", "tiny + projection"} and set(res["tiny"]) == {"1.0", "4.0"}
-    assert set(res["tiny"]["4.0"]) == {"crossings", "crossed", "wall_leaks", "floor_leaks", "leaks"}
+    assert set(res["tiny"]["4.0"]) == {"crossings", "crossed", "wall_leaks", "floor_leaks", "leaks", "step_crossings",
+                                        "step_inside", "step_below_floor"}
+    assert res["ground truth"]["4.0"]["step_crossings"] == 0.0 and res["tiny + projection"]["4.0"]["step_crossings"] == 0.0
     for who in res.values():
         for r in who.values():
             assert r["crossings"] <= r["crossed"] + 1e-12 and r["leaks"] <= r["wall_leaks"] + r["floor_leaks"] + 1e-12
