@@ -24,7 +24,8 @@ outflow forecasts are also checked against what the plant did: after every appli
 model forecasts that segment from the same measured start, and the predicted remaining outflow is
 scaled by the measured / forecast ratio of the flow over the last few segments (``calibrate``,
 ``gain_window``; the model's bias changes as the stream develops, so recent segments say more).
-Forecasts count arrivals in the cup (``in_cup_fn``) rather than the cup's predicted content: the
+Stage 2 starts from the return manoeuvre the forecast assumed (``return_profile``), so the return
+that is flown is the one whose outflow was predicted. Forecasts count arrivals in the cup (``in_cup_fn``) rather than the cup's predicted content: the
 learned model lets liquid already in the cup jitter out over its rim, which the plant does not.
 
 Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour, waiting one more
@@ -116,6 +117,26 @@ def calibration_gain(pred: list[float], meas: list[float], window: int, lo: floa
         pairs = pairs[-window:]
     fp, fm = sum(p for p, _ in pairs), sum(m for _, m in pairs)
     return float(np.clip(fm / fp, lo, hi)) if fp > 0.01 else 1.0
+
+
+def return_profile(theta: torch.Tensor, omega: torch.Tensor, settings: MPCSettings) -> torch.Tensor:
+    """Accelerations ``[n_back + outflow_horizon]`` that turn the jug from ``theta`` (rate ``omega``) back upright at
+    80 % of the stage-2 rate limit and then hold it."""
+    r2 = rate_limit(settings, 2)
+    if r2 == float("inf"):
+        rate = raw = 0.16
+    else:  # the raw rate whose tanh-limited value is 80 % of the limit
+        rate, raw = 0.8 * r2, r2 * float(np.arctanh(0.8))
+    n_back = max(int(np.ceil(float(theta) / rate)), 1)
+    back = torch.zeros(n_back + max(settings.outflow_horizon, 1), dtype=theta.dtype, device=theta.device)
+    back[0] = -raw - omega
+    back[n_back] = raw
+    return back
+
+
+def _first(x: torch.Tensor, n: int) -> torch.Tensor:
+    """The first ``n`` entries of ``x``, zero-padded."""
+    return torch.cat([x[:n], x.new_zeros(max(n - x.shape[0], 0))])
 
 
 def _step(sim: LearnedSimulator, meshes, hist, pose_hist, control):
@@ -222,21 +243,14 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
         others = _window(poses_t, h + f0, settings.horizon)
         if switch_in == 0:
             stage, switch, switch_in = 2, f0, None
+            alpha = _first(return_profile(theta, omega, settings), settings.horizon)
         diag = {}
         if stage == 1 and settings.predict_outflow and switch_in is None:
             with torch.no_grad():
-                # Return upright now at 80 % of the rate limit, then hold; where does the fill end once the
-                # liquid in flight has landed (``outflow_horizon`` more frames)?
-                r2 = rate_limit(settings, 2)
-                if r2 == float("inf"):
-                    rate = raw = 0.16
-                else:  # the raw rate whose tanh-limited value is 80 % of the limit
-                    rate, raw = 0.8 * r2, r2 * float(np.arctanh(0.8))
-                n_back = max(int(np.ceil(float(theta) / rate)), 1)
-                n_h = n_back + max(settings.outflow_horizon, 1)
-                back = torch.zeros(n_h, dtype=dt, device=dev)
-                back[0] = -raw - omega
-                back[n_back] = raw
+                # Return upright now, then hold; where does the fill end once the liquid in flight has
+                # landed (``outflow_horizon`` more frames)?
+                back = return_profile(theta, omega, settings)
+                n_h = back.shape[0]
                 _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
                                         settings)
                 now = out_fill[-1]
@@ -254,7 +268,8 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
                     growth = max(growth, (final - prev_forecast[1]) / (f0 - prev_forecast[0]))
                 prev_forecast = (f0, final)
                 if ready and final >= task.fill:
-                    stage, switch = 2, f0
+                    # Stage 2 starts from the return the forecast assumed, so what was forecast is what is done.
+                    stage, switch, alpha = 2, f0, _first(back, settings.horizon)
                 elif ready and settings.split_switch and growth > 0.0 and final + settings.replan * growth > task.fill:
                     switch_in = max(int(np.ceil((task.fill - final) / growth)), 1)
                 diag = {"gain": gain, "forecast_final": float(final), "growth": float(growth)}

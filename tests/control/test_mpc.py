@@ -188,3 +188,16 @@ def test_forecasts_count_only_arrivals_in_the_cup():
 
     assert np.allclose(forecasts(in_cup_fn=in_cup, particle_fill=1.0 / n), 0.5)  # the measured fill, nothing more
     assert np.allclose(forecasts(), 0.0)  # counted by fill alone, the forecast loses the cup's content
+
+
+def test_return_profile_brings_the_jug_upright_and_holds():
+    from fluidmanip.control.mpc import integrate_angles, return_profile
+
+    settings = MPCSettings(max_rate=0.02, return_rate=0.03, outflow_horizon=5)
+    theta0, omega0 = torch.tensor(1.2, dtype=torch.float64), torch.tensor(0.03, dtype=torch.float64)
+    back = return_profile(theta0, omega0, settings)
+    theta, _ = integrate_angles(back, theta0, omega0, 2.6, 0.03)
+    n_back = back.shape[0] - 5
+    rates = torch.diff(torch.cat([theta0[None], theta]))
+    assert torch.allclose(rates[:n_back], torch.full((n_back,), -0.024, dtype=torch.float64))  # 80 % of the return limit
+    assert abs(float(theta[n_back - 1])) < 0.024 and torch.allclose(rates[n_back:], torch.zeros(5, dtype=torch.float64))
