@@ -81,6 +81,15 @@ def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
     assert 0.0 <= report["fill_ground_truth"] <= 1.0 and 0.0 <= report["fill_model"] <= 1.0
     data = np.load(tmp_path / "pour" / "controls.npz")
     assert data["jug_poses"].shape == (7, 7) and (tmp_path / "pour" / "fill.png").exists()
+    # Closed loop with the calibration and return options, as in docs/protocols.md.
+    r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "control", "pour", "--target", "0.3", "--checkpoint", str(ck),
+                        "--out", str(tmp_path / "closed"), "--frames", "4", "--horizon", "3", "--replan", "2", "--iterations", "1",
+                        "--closed-loop", "--return-rate", "0.03", "--gain-window", "0", "--gain-max", "2", "--no-split-switch",
+                        "--no-video"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads((tmp_path / "closed" / "report.json").read_text())
+    assert report["closed_loop"] and report["settings"]["return_rate"] == 0.03 and report["settings"]["gain_range"] == [0.2, 2.0]
+    assert not report["settings"]["split_switch"] and len(report["plans"]) == 2
 
 
 def test_rate_limit_is_smooth_and_keeps_a_gradient():
