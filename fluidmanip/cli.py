@@ -206,7 +206,7 @@ def cmd_control_pour(args) -> int:
     settings = MPCSettings(horizon=args.horizon, replan=args.replan, iterations=args.iterations,
                            predict_outflow=not args.paper_switch, outflow_horizon=args.outflow_horizon,
                            tilt_weight=args.tilt_weight, gain_window=args.gain_window, gain_range=(0.2, args.gain_max),
-                           split_switch=not args.no_split_switch, return_rate=args.return_rate)
+                           split_switch=not args.no_split_switch, return_rate=args.return_rate, max_rate=args.max_rate)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
                       video=not args.no_video, closed_loop=args.closed_loop)
     print(json.dumps(report, indent=1))
@@ -374,6 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--gain-max", type=float, default=5.0, help="closed loop: upper clip of that gain")
     cp.add_argument("--no-split-switch", action="store_true",
                     help="switch stages only at replanning frames (default: inside a segment where the measured flow closes the gap)")
+    cp.add_argument("--max-rate", type=float, default=0.02, help="tilt-rate limit, rad/frame (stage 1; stage 2 too unless --return-rate)")
     cp.add_argument("--return-rate", type=float, default=None, help="stage-2 tilt-rate limit, rad/frame (default: the stage-1 limit)")
     cp.add_argument("--closed-loop", action="store_true",
                     help="apply each plan to the ground truth and replan from its state (default: the paper's open loop)")
