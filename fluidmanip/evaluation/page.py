@@ -97,8 +97,9 @@ def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
         return ["(missing: run `fluidmanip control pour`)"], {}
     reports.sort(key=lambda rd: (rd[0].get("closed_loop", False), bool(rd[0].get("settings", {}).get("calibrate")),
                                  rd[0]["target"], rd[0].get("predict_outflow", True)))
-    lines = ["| target | layout | loop | stage switch | fill in the learned model | fill in the ground truth | error (GT − target) | run |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| target | layout | tilt / return rate (rad/frame) | loop | stage switch | fill in the learned model | "
+             "fill in the ground truth | error (GT − target) | run |",
+             "|---|---|---|---|---|---|---|---|---|"]
     curves = {}
     for r, d in reports:
         rule = "predicted outflow" if r.get("predict_outflow", True) else "measured fill (paper)"
@@ -112,7 +113,11 @@ def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
         if r.get("settings", {}).get("tilt_weight", 1.0) == 0.0:
             rule += "; the paper's stage-1 cost alone"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
-        lines.append(f"| {r['target']:.2f} | {r.get('scene_seed', '')} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
+        rates = ""
+        if "max_rate" in st:
+            rates = f"{st['max_rate']:g} / {st.get('return_rate') or st['max_rate']:g}"
+        # Reports from before the layout seed was recorded all used the default layout, 0.
+        lines.append(f"| {r['target']:.2f} | {r.get('scene_seed', 0)} | {rates} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
         if (d / "controls.npz").is_file() and fnmatch.fnmatch(d.name, figure_runs):
             curves[d.name] = (r, np.load(d / "controls.npz"))

@@ -33,8 +33,8 @@ def test_page_collects_every_part(tmp_path):
     assert "| Stirring | full | 2100 | 12.3 ± 1.0 |" in page
     assert "| ground truth | 1.500 |  |  |" in page
     assert "| full | 4× | 0.0125 | 0.310 | 0.020 | 0.500 | 0.0031 | 0.0002 |" in page
-    assert "| 0.25 | 1 | open (plan in the model, replayed) | predicted outflow | 0.250 | 0.270 | +0.020 |" in page
-    assert "| 0.50 | 1 | closed (replans from the ground truth) | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
+    assert "| 0.25 | 1 |  | open (plan in the model, replayed) | predicted outflow | 0.250 | 0.270 | +0.020 |" in page
+    assert "| 0.50 | 1 |  | closed (replans from the ground truth) | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
     assert (root / "mpc_pours.png").stat().st_size > 5000
     assert cli.main(["report", "manipulation", "--root", str(tmp_path / "nothing")]) == 2
 
