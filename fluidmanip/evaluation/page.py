@@ -115,7 +115,9 @@ def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
         rates = ""
         if "max_rate" in st:
-            rates = f"{st['max_rate']:g} / {st.get('return_rate') or st['max_rate']:g}"
+            tilt = st["max_rate"]
+            back = st.get("return_rate") or tilt
+            rates = " / ".join("no limit" if v is None or v == float("inf") else f"{v:g}" for v in (tilt, back))
         # Reports from before the layout seed was recorded all used the default layout, 0.
         lines.append(f"| {r['target']:.2f} | {r.get('scene_seed', 0)} | {rates} | {loop} | {rule} | {r['fill_model']:.3f} | {r['fill_ground_truth']:.3f} | "
                      f"{r['fill_ground_truth'] - r['target']:+.3f} | `pour/{d.name}` |")
