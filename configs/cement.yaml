@@ -16,11 +16,11 @@ latent: 48
 processor_steps: 4
 mlp_layers: 2
 batch_size: 2
-steps: 2500
+steps: 6000
 lr_init: 5.0e-4
 lr_final: 1.0e-5
 stats_samples: 100
-checkpoint_every: 500
-valid_every: 500
+checkpoint_every: 1000
+valid_every: 1000
 valid_windows: 10
 valid_rollout_frames: 20
