@@ -373,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="closed loop: segments pooled for the measured / forecast flow gain (0: all)")
     cp.add_argument("--gain-max", type=float, default=5.0, help="closed loop: upper clip of that gain")
     cp.add_argument("--no-split-switch", action="store_true",
-                    help="switch stages only at replanning frames (default: inside a segment where the measured flow closes the gap)")
+                    help="switch stages only at replanning frames (default: also inside a segment, where the growing forecast reaches the target)")
     cp.add_argument("--max-rate", type=float, default=0.02, help="tilt-rate limit, rad/frame (stage 1; stage 2 too unless --return-rate)")
     cp.add_argument("--return-rate", type=float, default=None, help="stage-2 tilt-rate limit, rad/frame (default: the stage-1 limit)")
     cp.add_argument("--closed-loop", action="store_true",

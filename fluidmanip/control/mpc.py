@@ -25,8 +25,9 @@ model forecasts that segment from the same measured start, and the predicted rem
 scaled by the measured / forecast ratio of the flow over the last few segments (``calibrate``,
 ``gain_window``; the model's bias changes as the stream develops, so recent segments say more).
 Stage 2 starts from the return manoeuvre the forecast assumed (``return_profile``), so the return
-that is flown is the one whose outflow was predicted. Forecasts count arrivals in the cup (``in_cup_fn``) rather than the cup's predicted content: the
-learned model lets liquid already in the cup jitter out over its rim, which the plant does not.
+that is flown is the one whose outflow was predicted. Forecasts count arrivals in the cup
+(``in_cup_fn``) rather than the cup's predicted content: the learned model lets liquid already in
+the cup jitter out over its rim, which the plant does not.
 
 Replanning every ``replan`` frames makes the switch coarse: at the peak of a pour, waiting one more
 segment before returning can add a fifth of the cup. So when the forecast says "not yet" but at the
@@ -74,7 +75,7 @@ class MPCSettings:
     calibrate: bool = True  # closed loop: scale the predicted outflow by measured / forecast flow
     gain_window: int = 3  # segments with flow pooled for the calibration gain (0 = all since the start)
     gain_range: tuple[float, float] = (0.2, 5.0)  # clip of the calibration gain
-    split_switch: bool = True  # with predict_outflow: switch inside a segment where the measured flow closes the gap
+    split_switch: bool = True  # with predict_outflow: switch inside a segment where the growing forecast reaches the target
     return_rate: float | None = None  # stage-2 tilt-rate limit (rad / frame); None = max_rate
     outflow_horizon: int = 20  # frames of the gradient-free "return upright now" prediction (liquid in flight lands)
     seed: int = 0
@@ -280,8 +281,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             opt.zero_grad()
             cost.backward()
             opt.step()
-        entry = {"frame": f0, "stage": stage, "cost": float(cost.detach())}
-        log.append({**entry, **diag})
+        log.append({"frame": f0, "stage": stage, "cost": float(cost.detach()), **diag})
         k = min(settings.replan, frames - f0, switch_in or settings.replan)
         with torch.no_grad():
             th, om = integrate_angles(alpha, theta, omega, settings.max_angle, rate_limit(settings, stage))

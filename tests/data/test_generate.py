@@ -62,29 +62,18 @@ def test_round_trip_matches_direct_simulation(tmp_path, scene_file):
     assert ep.attrs["viscosity"] == pytest.approx(0.01)
 
 
-def test_scene_viscosity_reaches_the_solver(tmp_path, scene_file):
+@pytest.mark.parametrize("field, value, attr, default", [("viscosity", 0.2, "viscosity", 0.01),
+                                                      ("wall_friction", 1.0, "friction", 0.1)])
+def test_scene_solver_settings_reach_the_solver(tmp_path, scene_file, field, value, attr, default):
     cfg = yaml.safe_load(scene_file.read_text())
-    cfg["viscosity"] = 0.2
-    thick = tmp_path / "thick.yaml"
-    thick.write_text(yaml.safe_dump(cfg))
-    G.generate(str(thick), 1, 3, tmp_path / "thick.h5", progress=False)
-    G.generate(str(scene_file), 1, 3, tmp_path / "thin.h5", progress=False)
-    with E.EpisodeFile(tmp_path / "thick.h5") as a, E.EpisodeFile(tmp_path / "thin.h5") as b:
+    cfg[field] = value
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(yaml.safe_dump(cfg))
+    G.generate(str(changed), 1, 3, tmp_path / "changed.h5", progress=False)
+    G.generate(str(scene_file), 1, 3, tmp_path / "plain.h5", progress=False)
+    with E.EpisodeFile(tmp_path / "changed.h5") as a, E.EpisodeFile(tmp_path / "plain.h5") as b:
         ea, eb = a.load(0), b.load(0)
-    assert ea.attrs["viscosity"] == pytest.approx(0.2) and eb.attrs["viscosity"] == pytest.approx(0.01)
-    assert not np.array_equal(ea.positions, eb.positions)
-
-
-def test_scene_wall_friction_reaches_the_solver(tmp_path, scene_file):
-    cfg = yaml.safe_load(scene_file.read_text())
-    cfg["wall_friction"] = 1.0
-    sticky = tmp_path / "sticky.yaml"
-    sticky.write_text(yaml.safe_dump(cfg))
-    G.generate(str(sticky), 1, 3, tmp_path / "sticky.h5", progress=False)
-    G.generate(str(scene_file), 1, 3, tmp_path / "slip.h5", progress=False)
-    with E.EpisodeFile(tmp_path / "sticky.h5") as a, E.EpisodeFile(tmp_path / "slip.h5") as b:
-        ea, eb = a.load(0), b.load(0)
-    assert ea.attrs["friction"] == pytest.approx(1.0) and eb.attrs["friction"] == pytest.approx(0.1)
+    assert ea.attrs[attr] == pytest.approx(value) and eb.attrs[attr] == pytest.approx(default)
     assert not np.array_equal(ea.positions, eb.positions)
 
 
