@@ -1,10 +1,13 @@
-"""Ground-truth speed and accuracy: ms per 1/60 s frame and density error at ~1K and ~8K particles.
+"""Ground-truth speed, accuracy and validation against laws and experiments.
 
-Runs a Vase-jug pour (the ``rotation`` family, pouring episode) at 6 mm spacing (~1K particles)
-and 3 mm spacing (~8K), on the CPU and, when Warp sees one, on CUDA. Writes JSON and prints a
-table. Usage::
+Speed: a Vase-jug pour (the ``rotation`` family, pouring episode) at 6 mm spacing (~1K particles)
+and 3 mm spacing (~8K), on the CPU and, when Warp sees one, on CUDA: ms per 1/60 s frame and the
+bulk density error. Validation (:mod:`fluidmanip.groundtruth.validation`): the dam break against
+Martin & Moyce (1952), the incline against the friction law at 4 and 8 substeps, the orifice
+against Torricelli, hydrostatic rest, the start of generated episodes and a spill on a floor.
+Writes JSON (and the dam-break curve as PNG) and prints tables. Usage::
 
-    python benchmarks/groundtruth.py [--frames 120] [--out benchmarks/results/groundtruth.json]
+    python benchmarks/groundtruth.py [--frames 120] [--skip-speed] [--skip-validation]
 """
 
 from __future__ import annotations
@@ -47,16 +50,18 @@ def run(spacing: float, device: str, frames: int, substeps: int | None) -> dict:
     state = solver.init(scene)
     state = solver.step(state, scene.poses[1])  # compile / warm up
     dens = []
-    wp.synchronize()
-    t0 = time.perf_counter()
+    stepping = 0.0
     for t in range(2, frames + 1):
+        wp.synchronize()
+        t0 = time.perf_counter()
         state = solver.step(state, scene.poses[t])
-        d = solver.densities()
+        wp.synchronize()
+        stepping += time.perf_counter() - t0
+        d = solver.densities()  # of the returned positions; not timed
         full = solver.counts.numpy() >= 20  # particles in the bulk, away from the free surface
         if full.any():
             dens.append(d[full])
-    wp.synchronize()
-    ms = 1000.0 * (time.perf_counter() - t0) / (frames - 1)
+    ms = 1000.0 * stepping / (frames - 1)
     alld = np.concatenate(dens) if dens else np.array([np.nan])
     return {
         "device": device,
@@ -71,20 +76,76 @@ def run(spacing: float, device: str, frames: int, substeps: int | None) -> dict:
     }
 
 
+def _write(path: Path, result: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, path)
+
+
+def validate(out: Path, orifice_holes: list[int]) -> None:
+    from fluidmanip.groundtruth import validation as V
+
+    base = PBFParams()
+    t0 = time.perf_counter()
+    dam = V.dam_break(replace(base, spacing=0.005))
+    incl = [V.incline(replace(base, substeps=s)) for s in (4, 8)]
+    orif = [V.orifice(base, hole=h) for h in orifice_holes]
+    rest = V.rest(base)
+    start = V.episode_start(base, "rotation", seeds=(0, 1)) + V.episode_start(base, "wine_beaker", seeds=(0,))
+    film = V.floor_film(base)
+    result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "solver": base.__dict__,
+              "dam_break": dam, "incline": incl, "orifice": orif, "rest": rest, "episode_start": start, "floor_film": film,
+              "seconds": round(time.perf_counter() - t0, 1)}
+    _write(out, result)
+    print("dam break (a = %.3f m, %d particles): Z / Z_Martin-Moyce at T =" % (dam["a"], dam["particles"]))
+    print("  " + "  ".join(f"{t:.2f}" for t in dam["experiment_T"]))
+    print("  " + "  ".join(f"{r:.2f}" for r in dam["ratio"]), f"  (max deviation {max(abs(r - 1) for r in dam['ratio']):.3f})")
+    for r in incl:
+        print(f"incline 30 deg, {r['substeps']} substeps: speed after 1 s {r['speed']:.3f} m/s, law {r['law']:.3f}")
+    for r in orif:
+        print(f"orifice {r['hole_spacings']} spacings: Cd {r['Cd']:.2f} (sharp 0.61)  Cv {r['Cv']:.2f} (0.97)  head {r['head_m'] * 1000:.0f} mm")
+    print(f"rest: density mean {rest['density_mean']:.4f} p99 {rest['density_p99']:.4f}, jitter {rest['jitter']:.2f} m/s^2")
+    for r in start:
+        print(f"start {r['family']} seed {r['seed']}: sinks {r['drop_mm']:.2f} mm in 1 s, jitter first 10 frames "
+              f"{r['jitter_first10']:.2f} m/s^2 = {r['jitter_ratio']:.2f} x its rest level")
+    print(f"floor spill ({film['particles']}): RMS radius {film['radius_1s'] * 100:.1f} cm at 1 s, {film['radius_end'] * 100:.1f} cm at 2 s, "
+          f"monolayer {film['monolayer']:.2f}, frozen {film['frozen']:.2f}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(dam["T"], dam["Z"], label="fluidmanip PBF (5 mm)")
+    ax.plot(dam["experiment_T"], dam["experiment_Z"], "o", label="Martin & Moyce 1952")
+    ax.set_xlabel("T = t sqrt(2g/a)")
+    ax.set_ylabel("Z = x / a")
+    ax.set_xlim(0, 5.5)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out.with_name("dam_break.png"), dpi=110)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/groundtruth.json"))
+    ap.add_argument("--validation-out", type=Path, default=Path("benchmarks/results/groundtruth_validation.json"))
     ap.add_argument("--sizes", type=float, nargs="*", default=[0.006, 0.003], help="lattice spacings (m)")
+    ap.add_argument("--orifice-holes", type=int, nargs="*", default=[3, 4, 6], help="orifice widths in spacings")
+    ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--skip-validation", action="store_true")
     args = ap.parse_args()
+    if not args.skip_validation:
+        validate(args.validation_out, args.orifice_holes)
+    if args.skip_speed:
+        return
     devices = ["cpu"] + (["cuda"] if wp.get_cuda_device_count() > 0 else [])
     rows = [run(s, d, args.frames, None) for d in devices for s in args.sizes]
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "note": "Warp CPU kernels run on one core",
               "rows": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, args.out)
+    _write(args.out, result)
     print(f"{'device':6s} {'spacing':>8s} {'N':>6s} {'sub x it':>8s} {'ms/frame':>9s} {'rho mean':>9s} {'rho p99':>8s}")
     for r in rows:
         print(f"{r['device']:6s} {r['spacing_m']:8.3f} {r['particles']:6d} {r['substeps']:>4d} x {r['iterations']:<2d} "

@@ -31,6 +31,7 @@ class GraphSettings:
     mesh_edges: bool = False  # baselines: mesh-connectivity edges (MGN*)
     oversample: float = 1.0  # baselines: vertex-count factor of the oversampled object meshes
     crossing_offset: float = 0.0  # > 0: after each step, undo surface crossings, placing particles this far (m) in front
+    crossing_slip: bool = True  # the projection undoes only the normal part of a crossing (False: stop at the crossing point)
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -61,7 +62,8 @@ def advance(model: torch.nn.Module, settings: GraphSettings, meshes: SceneMeshes
     if settings.crossing_offset > 0:
         from fluidmanip.projection import project_crossings
 
-        x_next, _ = project_crossings(history[-1], x_next, pose_history[-1], controls, meshes, settings.crossing_offset)
+        x_next, _ = project_crossings(history[-1], x_next, pose_history[-1], controls, meshes, settings.crossing_offset,
+                                      settings.crossing_slip)
     return torch.cat([history[1:], x_next[None]], 0), torch.cat([pose_history[1:], controls[None]], 0)
 
 

@@ -15,8 +15,9 @@ def test_round_trip_and_unknown_keys(tmp_path):
         from_dict(PBFParams, {"substep": 3})
     with pytest.raises(ConfigError, match="expected an integer"):
         from_dict(PBFParams, {"substeps": "many"})
-    with pytest.raises(ConfigError, match="friction must lie"):
-        from_dict(PBFParams, {"friction": 3.0})
+    with pytest.raises(ConfigError, match="friction is a wall drag rate"):
+        from_dict(PBFParams, {"friction": -3.0})
+    assert from_dict(PBFParams, {"friction": float("inf")}).drag_keep(0.01) == 0.0
 
 
 def test_nested_scene_config_and_missing_keys():

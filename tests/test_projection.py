@@ -16,7 +16,7 @@ def test_fast_wall_does_not_jump_over_particles():
     x = torch.tensor(rng.uniform([0.0, -0.05, -0.05], [0.02, 0.05, 0.05], (100, 3)))
     pose0 = torch.tensor(P.make_pose([-0.01, 0, 0]))[None]
     pose1 = torch.tensor(P.make_pose([0.04, 0, 0]))[None]  # 5 cm in one frame, across every particle
-    fixed, n = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003)
+    fixed, n = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003, slip=False)
     assert n == 100
     np.testing.assert_allclose(fixed[:, 0].numpy(), 0.04 + 0.002 + 0.003, atol=1e-9)  # in front of the wall's +x face
     np.testing.assert_allclose(fixed[:, 1:].numpy(), x[:, 1:].numpy(), atol=1e-9)
@@ -24,6 +24,22 @@ def test_fast_wall_does_not_jump_over_particles():
     near = torch.tensor(P.make_pose([-0.005, 0, 0]))[None]
     same, n = project_crossings(x, x.clone(), pose0, near, meshes, 0.003)
     assert n == 0 and torch.equal(same, x)
+
+
+def test_slip_projection_keeps_the_tangential_displacement():
+    """A particle driven diagonally into a resting wall: slip removes only the normal part of the crossing,
+    stop puts it where its path met the face."""
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])  # faces at x = +-0.002
+    meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [False], dtype=torch.float64)
+    pose = torch.tensor(P.make_pose([0, 0, 0]))[None]
+    x0 = torch.tensor([[0.006, 0.0, 0.0]], dtype=torch.float64)
+    x1 = torch.tensor([[-0.001, 0.01, -0.005]], dtype=torch.float64)  # 7 mm in, 10 mm along y, -5 mm along z
+    slip, n = project_crossings(x0, x1, pose, pose, meshes, 0.003, slip=True)
+    assert n == 1
+    np.testing.assert_allclose(slip[0].numpy(), [0.005, 0.01, -0.005], atol=1e-12)
+    stop, _ = project_crossings(x0, x1, pose, pose, meshes, 0.003, slip=False)
+    f = (0.006 - 0.002) / 0.007  # share of the path before the face
+    np.testing.assert_allclose(stop[0].numpy(), [0.005, 0.01 * f, -0.005 * f], atol=1e-12)
 
 
 def test_projection_is_differentiable_in_the_pose():

@@ -67,12 +67,16 @@ def predict(
     g: wp.vec3,
     dt: float,
     vmax: float,
+    clamped: wp.array(dtype=wp.int32),
 ):
+    """Predict ``xp = x + v dt`` under gravity; the velocity is clamped to ``vmax`` here only, so the
+    velocity derived from the positions afterwards is the one the positions moved with."""
     i = wp.tid()
     vi = v[i] + g * dt
     s = wp.length(vi)
     if s > vmax:
         vi = vi * (vmax / s)
+        wp.atomic_add(clamped, 0, 1)
     xp[i] = x[i] + vi * dt
 
 
@@ -213,11 +217,22 @@ def apply_delta(
 
 
 @wp.func
-def friction_project(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, friction: float):
-    """Remove ``friction`` of the tangential body-relative displacement ``p1 - p0``."""
+def wall_drag(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, keep: float, mu: float, dn: float):
+    """Friction on the tangential body-relative displacement ``p1 - p0`` of a particle in contact.
+
+    Coulomb (kinetic coefficient ``mu``): the displacement shrinks by ``mu`` times the normal
+    correction ``dn`` the contact made in this substep (at most to zero), i.e. the particle
+    decelerates by ``mu`` times its normal acceleration; then viscous drag keeps ``keep = exp(-k dt)``
+    of what is left, so the tangential velocity decays as ``exp(-k t)``. Both laws are per unit
+    time, not per substep.
+    """
     d = p1 - p0
     tang = d - n * wp.dot(d, n)
-    return p1 - tang * friction
+    tl = wp.length(tang)
+    if tl < 1.0e-12:
+        return p1
+    left = wp.max(tl - mu * dn, 0.0) * keep
+    return p1 - tang * (1.0 - left / tl)
 
 
 @wp.kernel
@@ -229,19 +244,25 @@ def collide_mesh(
     xp: wp.array(dtype=wp.vec3),
     rs: float,
     max_dist: float,
-    friction: float,
+    band: float,
+    keep: float,
+    mu: float,
     ccd: int,
 ):
-    """Keep particles ``rs`` outside a moving watertight mesh.
+    """Keep particles ``rs`` outside a moving watertight mesh; drag those within ``band`` of it.
 
     The continuous check casts a ray along the particle's path relative to the body, from its
     start position in the previous body frame to its predicted position in the current one;
-    a front-face hit means it crossed the surface, and it is stopped at the hit point.
+    a front-face hit means it crossed the surface, and it is stopped at the hit point. Particles
+    in contact (projected, or closer than ``band`` to the surface) keep ``keep`` of their
+    tangential motion relative to the body (:func:`wall_drag`).
     """
     i = wp.tid()
     p0 = to_body(xf_prev, x[i])
     p1 = to_body(xf_cur, xp[i])
-    hit = False
+    p_in = p1
+    hit = bool(False)
+    contact = bool(False)
     n = wp.vec3(0.0)
     if ccd != 0:
         dvec = p1 - p0
@@ -254,15 +275,19 @@ def collide_mesh(
                 p1 = p0 + dirn * ray.t + n * rs
                 hit = True
     # A few passes settle particles in concave corners, where leaving one face can enter the other's margin.
-    for _ in range(3):
+    for it in range(3):
         found, c, nn, d, face, u, v = closest_signed(mesh, p1, max_dist)
+        if it == 0 and found and d < band:
+            contact = True
+            n = nn
         if not found or d >= rs * 0.999:
             break
         p1 = c + nn * rs
         n = nn
         hit = True
-    if hit:
-        p1 = friction_project(p0, p1, n, friction)
+    if hit or contact:
+        if keep < 1.0 or mu > 0.0:
+            p1 = wall_drag(p0, p1, n, keep, mu, wp.max(wp.dot(p1 - p_in, n), 0.0))
         xp[i] = wp.transform_point(xf_cur, p1)
 
 
@@ -273,15 +298,19 @@ def collide_plane(
     x: wp.array(dtype=wp.vec3),
     xp: wp.array(dtype=wp.vec3),
     rs: float,
-    friction: float,
+    band: float,
+    keep: float,
+    mu: float,
 ):
-    """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space."""
+    """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space; friction on those within ``band``."""
     i = wp.tid()
     p1 = to_body(xf_cur, xp[i])
-    if p1[2] < rs:
+    if p1[2] < band:
         p0 = to_body(xf_prev, x[i])
-        p1 = wp.vec3(p1[0], p1[1], rs)
-        p1 = friction_project(p0, p1, wp.vec3(0.0, 0.0, 1.0), friction)
+        dn = wp.max(rs - p1[2], 0.0)
+        p1 = wp.vec3(p1[0], p1[1], wp.max(p1[2], rs))
+        if keep < 1.0 or mu > 0.0:
+            p1 = wall_drag(p0, p1, wp.vec3(0.0, 0.0, 1.0), keep, mu, dn)
         xp[i] = wp.transform_point(xf_cur, p1)
 
 
@@ -291,14 +320,9 @@ def update_velocity(
     xp: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     inv_dt: float,
-    vmax: float,
 ):
     i = wp.tid()
-    vi = (xp[i] - x[i]) * inv_dt
-    s = wp.length(vi)
-    if s > vmax:
-        vi = vi * (vmax / s)
-    v[i] = vi
+    v[i] = (xp[i] - x[i]) * inv_dt
     x[i] = xp[i]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 
@@ -18,10 +19,12 @@ class PBFParams:
     substeps: int = 4  # substeps per frame
     iterations: int = 4  # Jacobi density iterations per substep
     relaxation: float = 0.01  # constraint-force mixing eps as a fraction of the lattice's sum of squared gradients
-    xsph: float = 0.01  # XSPH viscosity c (kernel scaled by the rest volume); the material's viscosity knob
-    max_speed: float = 4.0  # particle speed clamp (m/s); stops a rare bad projection from exploding
+    xsph: float = 0.01  # XSPH viscosity c per reference substep of 1/240 s (scaled by substep / (1/240 s), so the smoothing per second does not depend on the substep count)
+    max_speed: float = 12.0  # particle speed clamp (m/s), applied in the prediction only; free fall reaches it after 7.3 m; counted in `clamped`
     separation: float = 0.5  # particle-to-surface rest distance r_s in units of s
-    friction: float = 0.1  # fraction of the tangential motion relative to a wall removed at contact [0, 1]
+    friction: float = 1.0  # wall drag rate k (1/s): a particle in contact keeps exp(-k t) of its tangential velocity relative to the wall; 0 is a slip wall, .inf no-slip
+    coulomb: float = 0.0  # kinetic Coulomb coefficient of the wall contact: a sliding particle decelerates by coulomb x its normal acceleration
+    contact_band: float = 1.0  # distance from a surface (units of s) within which a particle feels the wall drag: the first layer (at r_s = 0.5 s), not the second (1.5 s)
     boundary_density: bool = True  # walls contribute density, so the liquid does not thin next to them
     ccd: bool = True  # continuous collision check (ray along the body-relative path) against tunnelling
     max_neighbors: int = 96  # neighbour list capacity per particle (compressed liquid has ~35 within h)
@@ -32,8 +35,14 @@ class PBFParams:
             raise ValueError("spacing must be positive")
         if self.substeps < 1 or self.iterations < 1:
             raise ValueError("substeps and iterations must be at least 1")
-        if not 0.0 <= self.friction <= 1.0:
-            raise ValueError("friction must lie in [0, 1]")
+        if not self.friction >= 0.0:
+            raise ValueError("friction is a wall drag rate in 1/s and must be >= 0 (.inf for a no-slip wall)")
+        if not self.coulomb >= 0.0:
+            raise ValueError("coulomb must be >= 0")
+        if not self.separation < self.contact_band:
+            raise ValueError("contact_band must exceed separation (both in units of spacing)")
+        if not self.max_speed > 0.0:
+            raise ValueError("max_speed must be positive")
         if self.kernel_radius <= 1.0:
             raise ValueError("kernel_radius must exceed 1 (in units of spacing)")
 
@@ -41,6 +50,15 @@ class PBFParams:
     def h(self) -> float:
         """Kernel support radius in metres."""
         return self.kernel_radius * self.spacing
+
+    @property
+    def band(self) -> float:
+        """Wall-drag contact distance in metres."""
+        return self.contact_band * self.spacing
+
+    def drag_keep(self, dt_sub: float) -> float:
+        """Fraction of the tangential wall-relative velocity kept over one substep ``dt_sub``."""
+        return math.exp(-self.friction * dt_sub) if math.isfinite(self.friction) else 0.0
 
     @property
     def rest_separation(self) -> float:

@@ -23,6 +23,11 @@ from fluidmanip.scenes.scene import Scene
 from fluidmanip.state import State
 
 _WALL_SAMPLES = 64
+SETTLE_DAMPING = 0.5  # velocity kept per damped settling frame
+SETTLE_WINDOW = 10  # frames per undamped settling window
+SETTLE_FALL = 0.9  # a window whose kinetic energy is above this share of the previous one's ends the settling
+SETTLE_MAX_WINDOWS = 12  # at most this many undamped windows (2 s)
+XSPH_REFERENCE_SUBSTEP = 1.0 / 240.0  # the substep at which PBFParams.xsph is the per-substep XSPH coefficient (s)
 
 
 def lattice_constants(params: PBFParams) -> tuple[float, float]:
@@ -103,8 +108,10 @@ class PBFSolver:
         self.kernel = k
         self.wall_table = wp.array(table, dtype=wp.vec2, device=device)
         self.bodies: list[BodyMesh | None] = []
-        self.last_density: np.ndarray | None = None
+        self._last: State | None = None
         self._n = -1
+        self.last_clamped = 0  # particles whose speed the last frame's prediction clamped (summed over substeps)
+        self.clamped_total = 0  # the same, summed since init()
 
     # ------------------------------------------------------------------ set-up
     def _allocate(self, n: int, q: int) -> None:
@@ -119,6 +126,7 @@ class PBFSolver:
         self.density = wp.zeros(n, dtype=float, device=dev)
         self.nbrs = wp.zeros(n * kmax, dtype=wp.int32, device=dev)
         self.counts = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.clamped = wp.zeros(1, dtype=wp.int32, device=dev)
         nq = max(q, 1) * n
         self.wall_n = wp.zeros(nq, dtype=wp.vec3, device=dev)
         self.wall_off = wp.full(nq, 1.0e6, dtype=float, device=dev)
@@ -141,9 +149,37 @@ class PBFSolver:
             poses=pose0,
             frame=0,
         )
-        for _ in range(scene.settle_frames):
-            state = self._advance(state, pose0, scene.dt)
-        return State(state.positions, state.velocities, pose0, 0)
+        state = self._settle(state, pose0, scene.dt, scene.settle_frames)
+        self.clamped_total = 0
+        self._last = State(state.positions, state.velocities, pose0, 0)
+        return self._last
+
+    def _settle(self, state: State, pose: np.ndarray, dt: float, frames: int) -> State:
+        """Bring the seeded liquid to rest at the poses ``pose`` before frame 0.
+
+        The first ``frames`` frames damp the velocity (halved every frame), so the seeding's gaps
+        at walls close and the sloshing they start dies; then undamped frames follow, in windows
+        of ``SETTLE_WINDOW``, until the kinetic energy of a window stops falling (below
+        ``SETTLE_FALL`` of the previous window's) or ``SETTLE_MAX_WINDOWS`` windows have run, so
+        frame 0 carries the solver's own rest jitter and nothing of the seeding.
+        """
+        if frames <= 0:
+            return state
+        for _ in range(frames):
+            state = self._advance(state, pose, dt)
+            state = State(state.positions, state.velocities * np.float32(SETTLE_DAMPING), state.poses, state.frame)
+        previous = np.inf
+        self.settle_windows = 0
+        for _ in range(SETTLE_MAX_WINDOWS):
+            energy = 0.0
+            for _ in range(SETTLE_WINDOW):
+                state = self._advance(state, pose, dt)
+                energy += float(np.mean(np.sum(state.velocities.astype(np.float64) ** 2, axis=1)))
+            self.settle_windows += 1
+            if energy > SETTLE_FALL * previous:
+                break
+            previous = energy
+        return state
 
     # ------------------------------------------------------------------ stepping
     def step(self, state: State, controls: np.ndarray) -> State:
@@ -162,6 +198,10 @@ class PBFSolver:
         self.v.assign(wp.array(np.ascontiguousarray(state.velocities, dtype=np.float32), dtype=wp.vec3, device=dev))
         sub = p.substeps
         h_sub = dt / sub
+        k.xsph = p.xsph * h_sub / XSPH_REFERENCE_SUBSTEP
+        keep = p.drag_keep(h_sub)
+        band = p.band
+        self.clamped.zero_()
         g = wp.vec3(*p.gravity)
         rs = p.rest_separation
         q = len(self.bodies)
@@ -171,19 +211,8 @@ class PBFSolver:
         poses = P.interpolate(state.poses[None], target[None], fracs[:, None])  # [sub+1, Q, 7]
         xfs = [[pose_to_transform(poses[t, b]) for b in range(q)] for t in range(sub + 1)]
         for s in range(sub):
-            wp.launch(K.predict, n, inputs=[self.x, self.v, self.xp, g, h_sub, p.max_speed], device=dev)
-            self.grid.build(self.xp, p.h)
-            wp.launch(K.build_neighbors, n, inputs=[self.grid.id, self.xp, p.h, kmax], outputs=[self.nbrs, self.counts], device=dev)
-            if nb:
-                for b in range(q):
-                    if self.plane[b]:
-                        wp.launch(K.wall_planes_plane, n, inputs=[xfs[s + 1][b], b, n, self.wall_n, self.wall_off], device=dev)
-                    else:
-                        wp.launch(
-                            K.wall_planes_mesh, n,
-                            inputs=[self.bodies[b].id, xfs[s + 1][b], self.xp, k.wall_dmax, b, n, self.wall_n, self.wall_off],
-                            device=dev,
-                        )
+            wp.launch(K.predict, n, inputs=[self.x, self.v, self.xp, g, h_sub, p.max_speed, self.clamped], device=dev)
+            self._neighbours_and_walls(self.xp, xfs[s + 1], nb)
             for _ in range(p.iterations):
                 wp.launch(
                     K.compute_lambda, n,
@@ -200,29 +229,61 @@ class PBFSolver:
             # on it, and again last, in case a mesh pushed a particle down.
             planes = [b for b in range(q) if self.plane[b]]
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.friction], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, band, keep, p.coulomb], device=dev)
             for b in range(q):
                 if not self.plane[b]:
                     wp.launch(
                         K.collide_mesh, n,
-                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, p.friction, int(p.ccd)],
+                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, band, keep, p.coulomb, int(p.ccd)],
                         device=dev,
                     )
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, 0.0], device=dev)
-            wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub, p.max_speed], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, rs, 1.0, 0.0], device=dev)
+            wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub], device=dev)
             if p.xsph > 0.0:
                 wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)
                 self.v, self.v2 = self.v2, self.v
-        return State(
+        self.last_clamped = int(self.clamped.numpy()[0])
+        self.clamped_total += self.last_clamped
+        out = State(
             positions=self.x.numpy().copy(),
             velocities=self.v.numpy().copy(),
             poses=np.array(target, dtype=np.float64),
             frame=state.frame + 1,
         )
+        self._last = out
+        return out
+
+    def _neighbours_and_walls(self, x: wp.array, xfs: list, nb: int) -> None:
+        """Neighbour lists of ``x`` and, for ``nb`` bodies, every particle's nearest wall plane at poses ``xfs``."""
+        p, dev, n = self.params, self.device, self._n
+        self.grid.build(x, p.h)
+        wp.launch(K.build_neighbors, n, inputs=[self.grid.id, x, p.h, p.max_neighbors], outputs=[self.nbrs, self.counts], device=dev)
+        for b in range(nb):
+            if self.plane[b]:
+                wp.launch(K.wall_planes_plane, n, inputs=[xfs[b], b, n, self.wall_n, self.wall_off], device=dev)
+            else:
+                wp.launch(
+                    K.wall_planes_mesh, n,
+                    inputs=[self.bodies[b].id, xfs[b], x, self.kernel.wall_dmax, b, n, self.wall_n, self.wall_off],
+                    device=dev,
+                )
 
     def densities(self) -> np.ndarray:
-        """``[N]`` density ratios rho / rho0 from the last Jacobi iteration of the last substep."""
+        """``[N]`` density ratios rho / rho0 of the last returned state (after its collisions), walls included
+        when ``boundary_density``; the neighbour counts in ``counts`` are those of the same positions."""
+        state = self._last
+        if state is None:
+            raise RuntimeError("densities() needs a state: call init() first")
+        p, dev, n = self.params, self.device, self._n
+        nb = len(self.bodies) if p.boundary_density else 0
+        x = wp.array(np.ascontiguousarray(state.positions, dtype=np.float32), dtype=wp.vec3, device=dev)
+        self._neighbours_and_walls(x, [pose_to_transform(q) for q in state.poses], nb)
+        wp.launch(
+            K.compute_lambda, n,
+            inputs=[x, self.nbrs, self.counts, p.max_neighbors, self.kernel, nb, n, self.wall_n, self.wall_off, self.wall_table],
+            outputs=[self.lam, self.density], device=dev,
+        )
         return self.density.numpy().copy()
 
 

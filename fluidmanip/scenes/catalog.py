@@ -12,6 +12,7 @@ spout side) faces the cup, and tilt about the rim point on that side.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
@@ -280,7 +281,7 @@ def cement_mixer(rng, spacing, frames=415):
                         rotation=(np.pi / 2, 0.0, 0.0),
                         motion={"type": "spin", "axis": [0.0, 0.0, 1.0], "speed": float(speed), "ramp": 60})
     return SceneConfig(name="cement_mixer", objects=(floor(), drum), liquid=(FillConfig("drum", count(1000, spacing)),),
-                       frames=frames, wall_friction=1.0, viscosity=0.1,
+                       frames=frames, wall_friction=math.inf, viscosity=0.1,
                        info={"family": "cement_mixer", "spin": float(speed)})
 
 

@@ -78,8 +78,10 @@ def test_rest_state_keeps_density_and_does_not_drift(settled_box):
     dens = solver.densities()
     interior = solver.counts.numpy() >= 28
     assert interior.sum() > 200
-    assert abs(dens[interior].mean() - 1.0) <= 0.01
-    assert np.percentile(np.abs(dens[interior] - 1.0), 95) <= 0.03
+    # Measured on the returned positions (after the collisions), where the last substep's gravity
+    # step is only partly undone: 1.3 % above rest at 4 x 4.
+    assert abs(dens[interior].mean() - 1.0) <= 0.02
+    assert np.percentile(np.abs(dens[interior] - 1.0), 95) <= 0.04
     assert np.linalg.norm(state.positions.mean(0) - start.mean(0)) < 5e-4  # centroid drift below 0.5 mm
     assert np.mean(speeds) < 0.01  # mean speed below 1 cm/s
     res = closest_points(body, state.poses[0], state.positions)
@@ -166,3 +168,96 @@ def test_viscosity_damps_shear():
             state = solver.step(state, np.zeros((0, 7)))
         spread[c] = float(np.std(state.velocities[:, 0]))
     assert spread[0.1] < 0.5 * spread[0.0]
+
+
+def test_viscosity_per_second_does_not_depend_on_substeps():
+    """XSPH is scaled by the substep length: 4 and 8 substeps damp the same shear by nearly the same amount."""
+    s = 0.006
+    pts = lattice([0, 0, 0], [8 * s, 8 * s, 8 * s], s).astype(np.float32)
+    v0 = np.random.default_rng(0).normal(scale=0.05, size=pts.shape).astype(np.float32)
+    scene = Scene("shear", (), np.zeros((2, 0, 7)), pts, settle_frames=0)
+    from fluidmanip.state import State
+
+    spread = {}
+    for sub in (4, 8):
+        solver = PBFSolver(replace(PBFParams(), xsph=0.1, substeps=sub, gravity=(0.0, 0.0, 0.0)))
+        state = State(solver.init(scene).positions, v0, np.zeros((0, 7)), 0)
+        for _ in range(10):
+            state = solver.step(state, np.zeros((0, 7)))
+        spread[sub] = float(np.std(state.velocities[:, 0]))
+    assert spread[8] == pytest.approx(spread[4], rel=0.1)
+    assert spread[4] < 0.5 * 0.05
+
+
+@pytest.mark.parametrize("drag, mu", [(2.0, 0.0), (1.0, 0.2), (0.0, 0.0)])
+def test_wall_friction_is_a_law_per_second(drag, mu):
+    """One particle sliding down a 30 degree incline: the speed after 1 s follows
+    v = g (sin a - mu cos a) (1 - exp(-k t)) / k at 4 and at 8 substeps alike."""
+    from fluidmanip.groundtruth.validation import incline
+
+    rows = [incline(replace(PBFParams(), substeps=sub, friction=drag, coulomb=mu)) for sub in (4, 8)]
+    for r in rows:
+        assert r["speed"] == pytest.approx(r["law"], rel=0.02)
+    assert rows[0]["speed"] == pytest.approx(rows[1]["speed"], rel=0.02)
+
+
+def test_no_slip_wall_holds_a_particle_on_an_incline():
+    from fluidmanip.groundtruth.validation import incline
+
+    assert incline(replace(PBFParams(), friction=float("inf")))["speed"] < 1e-3
+
+
+def test_speed_clamp_moves_positions_with_the_clamped_velocity():
+    """Free fall past the clamp: the particle falls at exactly max_speed, its stored velocity is the
+    one its positions move with, and the solver counts the clamped predictions."""
+    params = replace(PBFParams(), max_speed=1.0, substeps=1)
+    pts = np.array([[0.0, 0.0, 2.0]], np.float32)
+    frames = 20
+    scene = Scene("clamp", (), np.zeros((frames, 0, 7)), pts, settle_frames=0)
+    solver = PBFSolver(params)
+    state = solver.init(scene)
+    for t in range(1, frames):
+        prev = state
+        state = solver.step(state, np.zeros((0, 7)))
+    np.testing.assert_allclose((state.positions - prev.positions) * 60.0, [[0.0, 0.0, -1.0]], atol=1e-4)
+    np.testing.assert_allclose(state.velocities, [[0.0, 0.0, -1.0]], atol=1e-4)
+    assert solver.last_clamped == 1 and solver.clamped_total > 10
+    assert PBFParams().max_speed >= 10.0  # above free fall from 5 m: never binds in the catalog's pours
+
+
+def test_densities_belong_to_the_returned_state(box_container):
+    """densities() is computed from the last returned positions (after collisions), also before any step."""
+    params = PBFParams()
+    body = BodyMesh.from_trimesh(box_container)
+    poses = still(3)
+    pts = seed_liquid([body], poses[0], 0, 400, params.spacing, params.rest_separation)
+    scene = Scene("dens", (obj("box", box_container),), poses, pts, settle_frames=0)
+    solver = PBFSolver(params)
+    solver.init(scene)
+    before = solver.densities()
+    assert before.shape == (400,) and before.min() > 0.4  # a shallow pool: walls and the free surface thin it
+    state = solver.step(solver.step(solver.init(scene), poses[1]), poses[2])
+    after = solver.densities()
+    fresh = PBFSolver(params)
+    fresh.init(replace(scene, particles=state.positions))
+    np.testing.assert_allclose(after, fresh.densities(), rtol=1e-6)
+    assert not np.allclose(after, before)
+
+
+def test_generated_episode_starts_at_rest():
+    """A catalog pour held at its first poses: after settling, the liquid neither sinks nor jitters more
+    in its first 10 frames than 1.5x its own rest level (the seeding's gaps are closed before frame 0)."""
+    from fluidmanip.groundtruth.validation import episode_start
+
+    (row,) = episode_start(PBFParams(), "rotation", seeds=(0,), frames=40)
+    assert abs(row["drop_mm"]) < 0.5
+    assert row["jitter_ratio"] <= 1.5
+
+
+def test_dam_break_follows_martin_and_moyce():
+    """The surge front of a 5.5 cm column (2a high, 5 mm spacing, default settings) stays within 5 % of
+    Martin & Moyce (1952) at every tabulated T up to 5."""
+    from fluidmanip.groundtruth.validation import dam_break
+
+    ratio = np.asarray(dam_break(PBFParams(spacing=0.005))["ratio"])
+    assert np.all(np.abs(ratio - 1.0) <= 0.05), ratio
