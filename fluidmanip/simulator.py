@@ -31,6 +31,9 @@ class GraphSettings:
     mesh_edges: bool = False  # baselines: mesh-connectivity edges (MGN*)
     oversample: float = 1.0  # baselines: vertex-count factor of the oversampled object meshes
     crossing_offset: float = 0.0  # > 0: after each step, undo surface crossings, placing particles this far (m) in front
+    invariant: bool = False  # Galilean-invariant liquid features (accelerations, relative velocities; graph.build)
+    contact_growth: bool = False  # liquid-object radius grows with a particle's last displacement
+    gravity: tuple[float, float, float] | None = None  # gravity per frame^2 (m): given, not learned: the network predicts the rest
     crossing_slip: bool = True  # the projection undoes only the normal part of a crossing (False: stop at the crossing point)
 
 
@@ -40,7 +43,14 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
 
         return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
-                       settings.surface_velocity)
+                       settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions))
+
+
+def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:
+    """The given gravity ``[3]`` (m / frame^2) on ``like``'s device and dtype, or None when it is learned."""
+    if settings.gravity is None:
+        return None
+    return torch.as_tensor(settings.gravity, dtype=like.dtype, device=like.device)
 
 
 def prepare_meshes(settings: GraphSettings, meshes: SceneMeshes) -> SceneMeshes:
@@ -58,6 +68,9 @@ def advance(model: torch.nn.Module, settings: GraphSettings, meshes: SceneMeshes
     frame, with ``controls`` ``[Q, 7]`` (the poses at the new frame) appended. Differentiable."""
     poses = torch.cat([pose_history, controls[None]], 0)
     a = model.target.inverse(model(make_graph(settings, history, poses, meshes)))
+    g = gravity_tensor(settings, history)
+    if g is not None:
+        a = a + g
     x_next = next_position(history[-1], history[-2], a)
     if settings.crossing_offset > 0:
         from fluidmanip.projection import project_crossings

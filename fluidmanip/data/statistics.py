@@ -30,10 +30,12 @@ class RunningMoments:
 
 
 @torch.no_grad()
-def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, samples: int, seed: int = 0) -> dict:
+def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, samples: int, seed: int = 0,
+                    target_shift=None) -> dict:
     """Set ``model.in_norm[*]`` and ``model.target`` from ``samples`` random noisy windows.
 
-    ``make_graph(positions, poses, meshes)`` builds a graph the way the model will see it.
+    ``make_graph(positions, poses, meshes)`` builds a graph the way the model will see it;
+    ``target_shift`` ``[3]`` (e.g. the given gravity) is subtracted from the target accelerations.
     Returns the statistics as plain lists (for logs).
     """
     rng = np.random.default_rng(seed)
@@ -47,7 +49,7 @@ def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, s
         g = make_graph(x, w.poses, w.meshes)
         for k, feats in model.normalizer_inputs(g).items():
             moments[k].add(feats)
-        target.add(a)
+        target.add(a if target_shift is None else a - torch.as_tensor(target_shift, dtype=a.dtype, device=a.device))
     out = {}
     for k in keys:
         mean, std = moments[k].result()

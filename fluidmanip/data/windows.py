@@ -34,6 +34,7 @@ class EpisodeSet:
         self.poses: list[torch.Tensor] = []
         self.meshes: list[SceneMeshes] = []
         self.spacing: float | None = None
+        self.gravity_frame: tuple[float, float, float] | None = None  # gravity per frame^2 (m), from the files' gravity and dt
         cache: dict[tuple, SceneMeshes] = {}
         for path in paths:
             with EpisodeFile(path) as ef:
@@ -41,6 +42,9 @@ class EpisodeSet:
                 if self.spacing is not None and abs(spacing - self.spacing) > 1e-12:
                     raise DataError(f"{path} has particle spacing {spacing}, other files {self.spacing}; train on one spacing")
                 self.spacing = spacing
+                if "gravity" in ef.meta and "dt" in ef.meta:
+                    g = np.asarray(ef.meta["gravity"], dtype=np.float64) * float(ef.meta["dt"]) ** 2
+                    self.gravity_frame = tuple(float(c) for c in g)
                 for name in ef.names:
                     if max_episodes is not None and len(self.positions) >= max_episodes:
                         break

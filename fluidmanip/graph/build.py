@@ -151,6 +151,9 @@ def build_graph(
     r_object: float,
     mesh_nodes: bool = True,
     surface_velocity: bool = False,
+    invariant: bool = False,
+    contact_growth: bool = False,
+    gravity: torch.Tensor | None = None,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -163,16 +166,34 @@ def build_graph(
         mesh_nodes: build the mesh node set and the om / mo edges (the Full model); False gives the
             Ablated model's graph (mesh nodes and edges empty).
         surface_velocity: append the closest surface point's velocity relative to the particle to ``ol``.
+        invariant: Galilean-invariant liquid features: instead of the H absolute velocities, the H - 1
+            accelerations ``[N, 3(H - 1)]`` (newest first, minus ``gravity`` when given), and the
+            senders' velocity relative to the receiver over the last step appended to ``ll``
+            ``[E, 7]``; ``ol`` geometry is taken at the objects' poses at t (not t+1), with the coming
+            displacement of the surface point relative to the particle's last one appended ``[E, 11]``.
+            No liquid-side feature then depends on a uniform velocity of the whole scene.
+        contact_growth: the liquid-object radius of a particle grows by its last displacement relative
+            to the world (``r_object + |x_t - x_{t-1}|``), so a fast particle meets a wall's contact
+            band before it can jump across it.
+        gravity: ``[3]`` gravity per frame squared (m / frame^2), subtracted from ``invariant`` accelerations.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
     q = meshes.num_objects
     x = positions[-1]
     vel = positions[1:] - positions[:-1]  # [H, N, 3], oldest first
-    liquid = vel.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * h)
-
     recv, send = radius_pairs(x, r_liquid)
-    ll = (recv, send, _with_norm(x[send] - x[recv]))
+    if invariant:
+        acc = vel[1:] - vel[:-1]  # [H - 1, N, 3]
+        if gravity is not None:
+            acc = acc - gravity.to(dtype)
+        liquid = acc.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * (h - 1))
+        ll = (recv, send, torch.cat([_with_norm(x[send] - x[recv]), vel[-1, send] - vel[-1, recv]], -1))
+        surface_velocity = True
+    else:
+        liquid = vel.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * h)
+        ll = (recv, send, _with_norm(x[send] - x[recv]))
+    reach = torch.linalg.norm(vel[-1], dim=-1) if contact_growth else None
 
     pose_now = poses[-1]  # [Q, 7], pose at t+1
     com_world = TP.apply(pose_now, meshes.com) if q else torch.zeros((0, 3), dtype=dtype, device=device)
@@ -185,17 +206,30 @@ def build_graph(
         obj_feat = torch.zeros((0, 6 * h + 2), dtype=dtype, device=device)
 
     ol_recv, ol_send, ol_feat = [], [], []
+    r_query = r_object + (float(reach.max()) if reach is not None and reach.numel() else 0.0)
+    # Invariant features meet the particles (frame t) with the objects at t, so a uniform motion of
+    # everything changes no distance; the objects' coming step is in the surface velocity.
+    pose_geo = poses[-2] if invariant and poses.shape[0] > 1 else pose_now
+    com_geo = TP.apply(pose_geo, meshes.com) if q else com_world
     for k in range(q):
-        face, uv, _ = closest_faces(meshes.bodies[k], pose_now[k], x, r_object)
-        hit = torch.nonzero(face >= 0).squeeze(1)
+        face, uv, dist = closest_faces(meshes.bodies[k], pose_geo[k], x, r_query)
+        found = face >= 0
+        if reach is not None:
+            found = found & (torch.as_tensor(dist, dtype=dtype, device=device) < r_object + reach.detach())
+        hit = torch.nonzero(found).squeeze(1)
         if hit.numel() == 0:
             continue
-        tri = TP.apply(pose_now[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
+        tri = TP.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
         p = x[hit]
         c = closest_on_feature(p, tri, uv[hit])
-        feats = [c - p, c - com_world[k], torch.linalg.norm(c - p, dim=-1, keepdim=True),
-                 torch.linalg.norm(c - com_world[k], dim=-1, keepdim=True)]
-        if surface_velocity:
+        feats = [c - p, c - com_geo[k], torch.linalg.norm(c - p, dim=-1, keepdim=True),
+                 torch.linalg.norm(c - com_geo[k], dim=-1, keepdim=True)]
+        if invariant:
+            # The coming displacement (t -> t+1) of the material surface point at c, relative to the
+            # particle's last one.
+            c_next = TP.apply(pose_now[k], TP.apply_inverse(pose_geo[k], c))
+            feats.append((c_next - c) - vel[-1, hit])
+        elif surface_velocity:
             # The displacement over the last step of the material surface point now at c (exactly the
             # rigid motion v + w x r for small rotations), relative to the particle's own last one.
             c_prev = TP.apply(poses[-2, k], TP.apply_inverse(pose_now[k], c))

@@ -30,16 +30,19 @@ class FullModel(nn.Module):
         mesh_nodes: use the mesh node set and om / mo edges (False: the Ablated model).
         update_objects: update object latents in the processor (the Ablated model does not).
         ol_dim: width of the liquid-object edge features (8, or 11 with surface velocities).
+        liquid_dim: width of the liquid node features (15, or 12 with invariant features).
+        ll_dim: width of the liquid-liquid edge features (4, or 7 with invariant features).
         split_first_layer: run edge MLPs with the split first layer (same output, fewer FLOPs).
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
-                 update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True):
+                 update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
+                 liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"]):
         super().__init__()
         self.mesh_nodes = mesh_nodes
         self.update_objects = update_objects and mesh_nodes
-        node_dims = dict(NODE_DIMS)
-        edge_dims = dict(EDGE_DIMS, ol=ol_dim)
+        node_dims = dict(NODE_DIMS, liquid=liquid_dim)
+        edge_dims = dict(EDGE_DIMS, ol=ol_dim, ll=ll_dim)
         if not mesh_nodes:
             del node_dims["mesh"], edge_dims["om"], edge_dims["mo"]
         self.node_sets, self.edge_sets = list(node_dims), list(edge_dims)

@@ -19,6 +19,11 @@ class TrainConfig:
     r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
     surface_velocity: bool = False  # add the closest surface point's relative velocity to liquid-object edges
+    invariant_features: bool = False  # Galilean-invariant liquid features: accelerations and relative velocities instead of velocities
+    contact_growth: bool = False  # the liquid-object radius grows with each particle's last displacement
+    gravity_given: bool = False  # the integrator adds gravity; the network predicts the acceleration minus gravity
+    pushforward: int = 0  # at most this many learned steps (no gradient) unrolled before the loss step; 0: one-step training
+    pushforward_after: int = 0  # gradient steps of one-step training before the unrolls begin
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)

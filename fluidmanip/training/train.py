@@ -23,7 +23,7 @@ from fluidmanip.errors import ConfigError
 from fluidmanip.evaluation.metrics import chamfer_curve
 from fluidmanip.graph.build import batch_graphs
 from fluidmanip.models.registry import build_model, get_variant
-from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph, prepare_meshes
+from fluidmanip.simulator import GraphSettings, LearnedSimulator, gravity_tensor, make_graph, prepare_meshes
 from fluidmanip import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 
@@ -49,24 +49,82 @@ def _device(cfg: TrainConfig) -> torch.device:
     return torch.device(cfg.device)
 
 
-def settings_for(cfg: TrainConfig, spacing: float) -> GraphSettings:
+def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
+    """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
+    if (cfg.invariant_features or cfg.contact_growth) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features and contact_growth apply to the full and ablated models, not {cfg.model!r}")
+    if cfg.gravity_given and gravity_frame is None:
+        raise ConfigError("gravity_given needs the data's gravity and frame time")
     return GraphSettings(r_liquid=cfg.r_liquid * spacing, r_object=cfg.r_object * spacing,
-                         surface_velocity=cfg.surface_velocity, **graph)
+                         surface_velocity=cfg.surface_velocity or cfg.invariant_features, invariant=cfg.invariant_features,
+                         contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None, **graph)
 
 
-def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple[int, int]],
+def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
+    """Size arguments of the network (saved in checkpoints)."""
+    from fluidmanip.graph.build import HISTORY
+
+    args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
+            "ol_dim": 11 if settings.surface_velocity else 8}
+    if settings.invariant:
+        args.update(liquid_dim=3 * (HISTORY - 1), ll_dim=7)
+    return args
+
+
+def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int, t: int, unroll: int, noise_std: float,
+                    generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
+    without gradient, so the loss step sees the model's own drift.
+
+    Returns input positions ``[H + 1, N, 3]`` (frames t+u-H .. t+u), their poses ``[H + 1, Q, 7]`` and the
+    acceleration ``[N, 3]`` that takes the last (drifted) position to the true position at t+u+1.
+    """
+    from fluidmanip.graph.build import HISTORY
+    from fluidmanip.integrator import acceleration
+    from fluidmanip.simulator import advance
+
+    w = episodes.window(i, t)
+    x, a = noisy_inputs(w, noise_std, generator)
+    if unroll == 0:
+        return x, w.poses, a
+    poses = episodes.poses[i]
+    inner = model.module if hasattr(model, "module") else model
+    with torch.no_grad():
+        for j in range(unroll):
+            x, _ = advance(inner, settings, w.meshes, x, poses[t - HISTORY + 1 + j:t + 1 + j], poses[t + 1 + j])
+    x = x.detach()
+    return x, poses[t - HISTORY + 1 + unroll:t + unroll + 2], acceleration(episodes.positions[i][t + unroll + 1], x[-1], x[-2])
+
+
+def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple],
                generator: torch.Generator) -> torch.Tensor:
+    """Mean squared error of normalized accelerations over ``windows``: ``(episode, frame)`` or
+    ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
-    for i, t in windows:
-        w = episodes.window(i, t)
-        x, a = noisy_inputs(w, noise_std, generator)
-        graphs.append(make_graph(settings, x, w.poses, w.meshes))
-        targets.append(a)
+    for win in windows:
+        i, t = win[0], win[1]
+        unroll = win[2] if len(win) > 2 else 0
+        x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator)
+        graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
+        g = gravity_tensor(settings, a)
+        targets.append(a if g is None else a - g)
     g = batch_graphs(graphs)
     inner = model.module if hasattr(model, "module") else model
     pred = model(g)
     return torch.mean((pred - inner.target(torch.cat(targets))) ** 2)
+
+
+def sample_window(episodes: EpisodeSet, rng: np.random.Generator, max_unroll: int) -> tuple[int, int, int]:
+    """A random ``(episode, frame, unroll)``; the unroll is uniform in ``0 .. max_unroll`` and the frame leaves room for it."""
+    from fluidmanip.graph.build import HISTORY
+
+    unroll = int(rng.integers(max_unroll + 1)) if max_unroll > 0 else 0
+    i = int(rng.integers(len(episodes)))
+    last = episodes.frames(i) - 2 - unroll
+    if last < HISTORY:
+        unroll, last = 0, episodes.frames(i) - 2
+    return i, int(rng.integers(HISTORY, last + 1)), unroll
 
 
 @torch.no_grad()
@@ -109,15 +167,14 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         (out / "config.yaml").write_text(dump_yaml(cfg))
     episodes = EpisodeSet(list(cfg.train), device, cfg.max_episodes)
     valid = EpisodeSet([cfg.valid], device, 1) if cfg.valid else None
-    settings = settings_for(cfg, episodes.spacing)
+    settings = settings_for(cfg, episodes.spacing, episodes.gravity_frame)
     for eps in [e for e in (episodes, valid) if e is not None]:
         prepared: dict[int, object] = {}  # episodes of one scene layout share their meshes
         for m in eps.meshes:
             if id(m) not in prepared:
                 prepared[id(m)] = prepare_meshes(settings, m)
         eps.meshes = [prepared[id(m)] for m in eps.meshes]
-    model_args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
-                  "ol_dim": 11 if cfg.surface_velocity else 8}
+    model_args = model_args_for(cfg, settings)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, **model_args).to(device)
     noise_std = cfg.noise * episodes.spacing
@@ -135,7 +192,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         rng.bit_generator.state = ckpt["rng"][rank]["numpy"]
         gen.set_state(ckpt["rng"][rank]["torch"])
     else:
-        fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed)
+        fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed,
+                        target_shift=settings.gravity)
     train_model = model
     if world > 1:
         for buf in model.buffers():  # every rank uses rank 0's statistics
@@ -169,7 +227,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     while step < last:
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(cfg, step)
-        windows = [episodes.sample(rng) for _ in range(cfg.batch_size)]
+        windows = [sample_window(episodes, rng, cfg.pushforward if step >= cfg.pushforward_after else 0)
+                   for _ in range(cfg.batch_size)]
         loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -1,0 +1,100 @@
+"""The learned-physics graph options: Galilean-invariant features, the contact band that grows with
+speed, and gravity given to the integrator."""
+
+import numpy as np
+import torch
+import trimesh
+
+from fluidmanip.geometry import pose as P
+from fluidmanip.graph.build import SceneMeshes, build_graph
+from fluidmanip.simulator import GraphSettings, advance
+
+from test_build import S, feats, scene
+
+
+def boosted(x, u, vel):
+    """The same scene seen from a frame moving at ``vel`` (m / frame) the other way: every particle and
+    object gets the displacement ``vel * t`` at frame t."""
+    t_x = torch.arange(x.shape[0], dtype=x.dtype)[:, None, None]
+    t_u = torch.arange(1, u.shape[0] + 1, dtype=x.dtype)[:, None, None]  # poses run one frame ahead of positions
+    u2 = u.clone()
+    u2[..., :3] += vel * t_u
+    return x + vel * t_x, u2
+
+
+def test_invariant_features_do_not_see_a_uniform_velocity(rng):
+    x, u, meshes = scene(rng)
+    vel = torch.tensor([0.004, -0.002, 0.011], dtype=x.dtype)
+    x2, u2 = boosted(x, u, vel)
+    a = feats(build_graph(x, u, meshes, 1.5 * S, 2.4 * S, invariant=True))
+    b = feats(build_graph(x2, u2, meshes, 1.5 * S, 2.4 * S, invariant=True))
+    for k in ("liquid", "ll", "ll_idx", "ol", "ol_idx"):
+        torch.testing.assert_close(a[k], b[k], atol=1e-9, rtol=0)
+    assert a["liquid"].shape[1] == 12 and a["ll"].shape[1] == 7 and a["ol"].shape[1] == 11
+    # The paper's features do see it: absolute velocities are node features.
+    p = feats(build_graph(x, u, meshes, 1.5 * S, 2.4 * S))
+    q = feats(build_graph(x2, u2, meshes, 1.5 * S, 2.4 * S))
+    assert not torch.allclose(p["liquid"], q["liquid"])
+
+
+def test_invariant_features_hold_accelerations_and_relative_velocities():
+    """Two particles by hand: node features are second differences minus gravity, newest first; the ll
+    edge carries the sender's last displacement minus the receiver's."""
+    meshes = SceneMeshes.from_arrays([], [], dtype=torch.float64)
+    t = torch.arange(6, dtype=torch.float64)[:, None]
+    p0 = torch.cat([0.001 * t, 0 * t, -0.0005 * t * t], -1)  # constant acceleration [0, 0, -0.001]
+    p1 = torch.cat([0.004 + 0.002 * t, 0 * t, 0 * t], -1)  # uniform motion
+    x = torch.stack([p0, p1], 1)
+    g = torch.tensor([0.0, 0.0, -0.0027], dtype=torch.float64)
+    graph = build_graph(x, torch.zeros((6, 0, 7), dtype=torch.float64), meshes, 0.03, 0.01, invariant=True, gravity=g)
+    torch.testing.assert_close(graph.nodes["liquid"][0], torch.tensor([0, 0, -0.001 + 0.0027] * 4, dtype=torch.float64))
+    torch.testing.assert_close(graph.nodes["liquid"][1], torch.tensor([0, 0, 0.0027] * 4, dtype=torch.float64))
+    r, s, f = graph.edges["ll"]
+    k = int(torch.nonzero((r == 0) & (s == 1))[0])
+    rel = x[-1, 1] - x[-1, 0]
+    torch.testing.assert_close(f[k, :3], rel)
+    torch.testing.assert_close(f[k, 4:], (x[5, 1] - x[4, 1]) - (x[5, 0] - x[4, 0]))
+
+
+def test_contact_band_grows_with_displacement():
+    """A particle 30 mm above a floor falling 40 mm per frame: outside the 14 mm band, but within it
+    once the band grows by its displacement; a resting particle at the same height gets no edge."""
+    floor = trimesh.creation.box([0.5, 0.5, 0.02])
+    floor.apply_translation([0, 0, -0.01])
+    meshes = SceneMeshes.from_arrays([(floor.vertices, floor.faces)], [False], dtype=torch.float64)
+    z = torch.tensor([0.03 + 0.04 * (5 - t) for t in range(6)], dtype=torch.float64)
+    falling = torch.stack([torch.zeros(6, dtype=torch.float64), torch.zeros(6, dtype=torch.float64), z], -1)
+    resting = torch.tensor([0.1, 0.0, 0.03], dtype=torch.float64).expand(6, 3)
+    x = torch.stack([falling, resting], 1)
+    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    plain = build_graph(x, u, meshes, 1.5 * S, 2.4 * S)
+    grown = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, contact_growth=True)
+    assert plain.edges["ol"][0].numel() == 0
+    assert grown.edges["ol"][0].tolist() == [0]
+    torch.testing.assert_close(grown.edges["ol"][2][0, :3], torch.tensor([0.0, 0.0, -0.03], dtype=torch.float64))
+
+
+class _Zero(torch.nn.Module):
+    """A network that predicts a normalized zero; its target statistics are the identity."""
+
+    def __init__(self):
+        super().__init__()
+        from fluidmanip.models.mlp import Normalizer
+
+        self.target = Normalizer(3)
+        self.w = torch.nn.Parameter(torch.zeros(()))
+
+    def forward(self, g):
+        return torch.zeros((g.num_liquid, 3), dtype=torch.float64) * self.w
+
+
+def test_given_gravity_is_added_by_the_integrator():
+    meshes = SceneMeshes.from_arrays([], [], dtype=torch.float64)
+    x = torch.zeros((6, 3, 3), dtype=torch.float64) + torch.arange(3, dtype=torch.float64)[None, :, None]
+    g = (0.0, 0.0, -9.81 / 3600.0)
+    base = dict(r_liquid=0.01, r_object=0.01, mesh_nodes=False)
+    model = _Zero().double()
+    learned, _ = advance(model, GraphSettings(**base), meshes, x, torch.zeros((5, 0, 7)), torch.zeros((0, 7)))
+    given, _ = advance(model, GraphSettings(**base, gravity=g), meshes, x, torch.zeros((5, 0, 7)), torch.zeros((0, 7)))
+    torch.testing.assert_close(learned[-1], x[-1])
+    torch.testing.assert_close(given[-1], x[-1] + torch.tensor(g, dtype=torch.float64))

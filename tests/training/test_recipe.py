@@ -1,0 +1,92 @@
+"""Training-recipe options: pushforward unrolls, invariant features, given gravity, the contact band."""
+
+import numpy as np
+import pytest
+import torch
+
+from fluidmanip import checkpoint as C
+from fluidmanip.data.windows import EpisodeSet, noisy_inputs
+from fluidmanip.graph.build import HISTORY
+from fluidmanip.integrator import next_position
+from fluidmanip.rollout import rollout
+from fluidmanip.simulator import make_graph
+from fluidmanip.training.train import batch_loss, model_args_for, sample_window, settings_for, train, unrolled_inputs
+from fluidmanip.models.registry import build_model
+
+from test_learned_simulator import small_config
+
+
+@pytest.fixture(scope="module")
+def recipe_model(tiny_dataset, tmp_path_factory):
+    cfg = small_config(tiny_dataset, tmp_path_factory.mktemp("recipe"), invariant_features=True, contact_growth=True,
+                       gravity_given=True, pushforward=2, pushforward_after=2, steps=6)
+    return cfg, train(cfg, progress=False)
+
+
+def test_pushforward_target_lands_on_the_truth_and_carries_no_gradient(recipe_model, tiny_dataset):
+    cfg, result = recipe_model
+    episodes = EpisodeSet([str(tiny_dataset)])
+    settings = settings_for(cfg, episodes.spacing, episodes.gravity_frame)
+    i, t, u = 0, 8, 3
+    x, poses, a = unrolled_inputs(result.model, episodes, settings, i, t, u, 1e-4, torch.Generator().manual_seed(0))
+    assert x.shape == (HISTORY + 1, episodes.positions[i].shape[1], 3) and not x.requires_grad
+    torch.testing.assert_close(poses, episodes.poses[i][t - HISTORY + 1 + u:t + u + 2])
+    # Integrating the target from the drifted state gives the true next position exactly.
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), episodes.positions[i][t + u + 1], atol=1e-6, rtol=0)
+    # The drift is the model's own: the inputs are not the data.
+    assert not torch.allclose(x[-1], episodes.positions[i][t + u])
+    # Gradients flow only through the loss step: the loss equals the one-step loss on the detached inputs.
+    gen_a, gen_b = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+    loss = batch_loss(result.model, episodes, settings, 1e-4, [(i, t, u)], gen_a)
+    x2, p2, a2 = unrolled_inputs(result.model, episodes, settings, i, t, u, 1e-4, gen_b)
+    g = torch.as_tensor(settings.gravity, dtype=a2.dtype)
+    manual = torch.mean((result.model(make_graph(settings, x2, p2, episodes.meshes[i])) - result.model.target(a2 - g)) ** 2)
+    torch.testing.assert_close(loss, manual)
+
+
+def test_unroll_zero_is_one_step_training(tiny_dataset):
+    episodes = EpisodeSet([str(tiny_dataset)])
+    x, poses, a = unrolled_inputs(None, episodes, None, 0, 7, 0, 1e-4, torch.Generator().manual_seed(1))
+    x0, a0 = noisy_inputs(episodes.window(0, 7), 1e-4, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(x, x0)
+    torch.testing.assert_close(a, a0)
+
+
+def test_sampled_windows_leave_room_for_the_unroll(tiny_dataset):
+    episodes = EpisodeSet([str(tiny_dataset)])
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(200):
+        i, t, u = sample_window(episodes, rng, 3)
+        assert HISTORY <= t and t + u + 1 <= episodes.frames(i) - 1
+        seen.add(u)
+    assert seen == {0, 1, 2, 3}
+
+
+def test_recipe_checkpoint_rolls_out_with_its_options(recipe_model, tiny_dataset):
+    cfg, result = recipe_model
+    ck = C.load(result.checkpoint)
+    assert ck["graph"]["invariant"] and ck["graph"]["contact_growth"] and ck["graph"]["surface_velocity"]
+    assert ck["graph"]["gravity"][2] == pytest.approx(-9.81 / 3600.0)
+    assert ck["model_args"]["liquid_dim"] == 12 and ck["model_args"]["ll_dim"] == 7
+    sim, _ = C.simulator_from_checkpoint(result.checkpoint)
+    from fluidmanip.data.episodes import EpisodeFile
+
+    with EpisodeFile(tiny_dataset) as ef:
+        ep = ef.load(0)
+    sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects], [o.plane for o in ep.objects])
+    pred, _ = rollout(sim, ep.positions, ep.poses, 12)
+    assert pred.shape[0] == 12 and np.isfinite(pred).all()
+
+
+def test_options_refuse_the_baselines():
+    from fluidmanip.errors import ConfigError
+    from fluidmanip.training.config import TrainConfig
+
+    with pytest.raises(ConfigError, match="full and ablated"):
+        settings_for(TrainConfig(train=("x",), model="gns", invariant_features=True), 0.006)
+    with pytest.raises(ConfigError, match="gravity"):
+        settings_for(TrainConfig(train=("x",), gravity_given=True), 0.006, None)
+    cfg = TrainConfig(train=("x",), invariant_features=True, latent=8, processor_steps=1)
+    model = build_model("full", **model_args_for(cfg, settings_for(cfg, 0.006)))
+    assert model.in_norm["liquid"].mean.shape[0] == 12 and model.in_norm["ll"].mean.shape[0] == 7
