@@ -4,7 +4,9 @@ Per episode: the mean Chamfer distance over the predicted frames (frames H+1 .. 
 H + 1 frames are copied from the ground truth), the step-wise Chamfer curve, the position MSE, and
 the fraction of particles inside a solid wall (leaks) at the last frame, and the mean fraction
 of particles per step whose path relative to an object crosses its surface (tunnelling), for the
-prediction and for the ground truth. Distances are reported in millimetres.
+prediction and for the ground truth; the largest gaps of the poured fraction (liquid outside the
+jug) and of the density (mean neighbour count) to the ground truth over frames. Distances are
+reported in millimetres.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation.metrics import chamfer_curve, crossed_between, crossed_walls, inside_solids, position_mse
+from fluidmanip.evaluation.metrics import (chamfer_curve, crossed_between, crossed_walls, inside_solids, neighbour_density,
+                                           position_mse, poured_fraction)
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
 
@@ -28,6 +31,33 @@ def _finite_mean(values) -> float:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     return float(v.mean()) if v.size else float("nan")
+
+
+def _physics(f, g, true: np.ndarray, pred: np.ndarray, poses: np.ndarray) -> dict:
+    """Poured-fraction and density gaps of one rollout episode (frames after the copied history).
+
+    ``poured_gap``: the largest gap, over frames, of the share of the liquid outside the first kinematic
+    object's body-frame bounding box (its jug); ``density_gap``: the largest relative gap of the mean
+    neighbour count within 1.5 spacings; both with their per-frame curves.
+    """
+    frames = slice(HISTORY + 1, len(true))
+    out = {}
+    spacing = float(f.attrs.get("spacing", 0.006))
+    dens_t = neighbour_density(true[frames], 1.5 * spacing)
+    dens_p = neighbour_density(pred[frames], 1.5 * spacing)
+    out["density_gap"] = float(np.max(np.abs(dens_p - dens_t) / np.maximum(dens_t, 1e-9))) if len(dens_t) else float("nan")
+    out["density_curve_ground_truth"] = dens_t.tolist()
+    out["density_curve_predicted"] = dens_p.tolist()
+    kin = [k for k, v in enumerate(g.attrs["object_kinematic"]) if bool(v)]
+    if kin:
+        mesh = _str(g.attrs["object_meshes"][kin[0]])
+        verts = f["meshes"][mesh]["vertices"][()]
+        pt = poured_fraction(true[frames], poses[frames, kin[0]], verts)
+        pp = poured_fraction(pred[frames], poses[frames, kin[0]], verts)
+        out["poured_gap"] = float(np.max(np.abs(pp - pt))) if len(pt) else float("nan")
+        out["poured_curve_ground_truth"] = pt.tolist()
+        out["poured_curve_predicted"] = pp.tolist()
+    return out
 
 
 def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
@@ -51,6 +81,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
                 "ms_per_step": float(g.attrs.get("ms_per_step", float("nan"))),
                 "chamfer_curve_mm": (curve * 1e3).tolist(),
             }
+            row.update(_physics(f, g, true, pred, poses))
             if leaks:
                 names = [_str(m) for m in g.attrs["object_meshes"]]
                 planes = [bool(p) for p in g.attrs["object_plane"]]

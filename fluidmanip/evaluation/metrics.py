@@ -87,3 +87,29 @@ def crossed_walls(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.
 def crossing_fraction(positions: np.ndarray, poses: np.ndarray, bodies: list) -> np.ndarray:
     """Per step ``[T - 1]``: the fraction of particles that cross a wall in that step (see :func:`crossed_walls`)."""
     return crossed_walls(positions, poses, bodies).mean(1)
+
+
+def poured_fraction(positions: np.ndarray, poses: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Per-frame share ``[T]`` of the liquid outside a container's body-frame bounding box.
+
+    ``positions`` ``[T, N, 3]`` world; ``poses`` ``[T, 7]`` the container's poses; ``vertices`` ``[V, 3]`` its
+    body-frame vertices. For a jug this is the share poured out.
+    """
+    from fluidmanip.geometry import pose as P
+
+    lo, hi = np.min(vertices, 0), np.max(vertices, 0)
+    out = np.empty(len(positions))
+    for t, x in enumerate(positions):
+        local = P.apply_inverse(poses[t], np.asarray(x, np.float64))
+        out[t] = 1.0 - np.all((local > lo) & (local < hi), axis=1).mean()
+    return out
+
+
+def neighbour_density(positions: np.ndarray, radius: float) -> np.ndarray:
+    """Per-frame mean number ``[T]`` of other particles within ``radius`` (m) of each particle: the liquid's
+    compression seen without a kernel (12 at 1.5 spacings in a resting lattice-like liquid)."""
+    out = np.empty(len(positions))
+    for t, x in enumerate(positions):
+        tree = cKDTree(np.asarray(x, np.float64))
+        out[t] = (tree.query_ball_point(x, radius, return_length=True) - 1).mean()
+    return out

@@ -99,6 +99,9 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
             "particles": int(np.mean([e["particles"] for e in r["episodes"]])),
             "episodes": len(r["episodes"]),
             "leak_fraction_predicted": float(np.mean([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "leak_fraction_max": float(np.max([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "poured_gap_max": float(np.max([e.get("poured_gap", np.nan) for e in r["episodes"]])),
+            "density_gap_max": float(np.max([e["density_gap"] for e in r["episodes"]])),
             "curve_mean": curves.mean(0).tolist(),
             "curve_median": med.tolist(),
             "curve_mad": np.median(np.abs(curves - med), 0).tolist(),
@@ -123,6 +126,20 @@ def table1(summary: dict, sets: list[str]) -> str:
             cell = f"{summary[m][name]['chamfer_mm_mean']:.2f} ± {summary[m][name]['chamfer_mm_std']:.2f}"
             cells.append(f"**{cell}**" if i == best else cell)
         lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def physics_table(summary: dict, sets: list[str]) -> str:
+    """Markdown: per model and set, the mean Chamfer (mm) and the worst episode's leaks at the last frame,
+    poured-fraction gap and density gap (the learned-physics limits: 8 mm, 1 %, 0.10, 10 %)."""
+    lines = ["| model | set | Chamfer mm | leaks (max) | poured gap (max) | density gap (max) |", "|---|---|---|---|---|---|"]
+    for m, rows in summary.items():
+        for name in sets:
+            if name not in rows:
+                continue
+            r = rows[name]
+            lines.append(f"| {m} | {name} | {r['chamfer_mm_mean']:.1f} | {100 * r['leak_fraction_max']:.1f} % | "
+                         f"{r['poured_gap_max']:.2f} | {100 * r['density_gap_max']:.0f} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -231,7 +248,7 @@ def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for p, text in ((out / "table1.md", table1(summary, sets)), (out / "results.json", json.dumps(summary, indent=1)),
-                    (out / "table3_graph_sizes.md", table3(objects))):
+                    (out / "physics.md", physics_table(summary, sets)), (out / "table3_graph_sizes.md", table3(objects))):
         tmp = p.with_name(p.name + ".tmp")
         tmp.write_text(text)
         os.replace(tmp, p)
