@@ -154,7 +154,8 @@ def _evaluate_suite(args) -> int:
     if not models or len(models) != len(ckpts):
         raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
     out = args.out or Path("results") / args.suite
-    sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers)
+    only = [n for n in (args.sets or "").split(",") if n]
+    sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers, only or None)
     rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
                               args.project_crossings, episodes=args.episodes)
     if args.only_rollouts:
@@ -324,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--checkpoints", default=None, help="comma-separated checkpoints, one per model")
     ev.add_argument("--data-dir", type=Path, default=Path("data/suite"), help="where the suite's test sets live")
     ev.add_argument("--episodes", type=int, default=10, help="episodes per test set (paper: 120)")
+    ev.add_argument("--sets", default=None, help="suite: comma-separated test-set names to run (default: all), e.g. Rotation,Wine-Beaker")
     ev.add_argument("--seed", type=int, default=2, help="test-set seed (training sets use 1)")
     ev.add_argument("--frames", type=int, default=None, help="frames per episode (default 415)")
     ev.add_argument("--rollout-frames", type=int, default=None,

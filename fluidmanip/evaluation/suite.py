@@ -44,14 +44,21 @@ SNAPSHOT_SETS = {
 }
 
 
-def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int | None, workers: int = 1) -> dict[str, Path]:
-    """Episode files of the suite's test sets under ``data_dir`` (generated, or resumed, when incomplete)."""
+def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int | None, workers: int = 1,
+              only: list[str] | None = None) -> dict[str, Path]:
+    """Episode files of the suite's test sets (all, or the names in ``only``) under ``data_dir`` (generated,
+    or resumed, when incomplete)."""
     from fluidmanip.data.generate import generate
 
     if suite not in SUITES:
         raise ConfigError(f"unknown suite {suite!r}; choose one of {', '.join(SUITES)}")
+    unknown = [n for n in only or [] if n not in SUITES[suite]]
+    if unknown:
+        raise ConfigError(f"unknown test set {unknown[0]!r} in suite {suite!r}; choose from {', '.join(SUITES[suite])}")
     out = {}
     for name, family in SUITES[suite].items():
+        if only and name not in only:
+            continue
         path = Path(data_dir) / f"{family}-test.h5"
         generate(family, episodes, seed, path, workers=workers, frames=frames, progress=True)
         out[name] = path

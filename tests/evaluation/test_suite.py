@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from fluidmanip.evaluation.suite import table1
 from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import train
@@ -66,3 +68,13 @@ def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
         assert len(f["episodes"]) == 1  # only the first episode
         ep = f["episodes"][sorted(f["episodes"])[0]]
         assert "predicted" in ep and len(ep["predicted"]) == 10  # only the first frames
+
+
+def test_suite_sets_can_be_chosen(tmp_path):
+    from fluidmanip.errors import ConfigError
+    from fluidmanip.evaluation.suite import test_sets
+
+    with pytest.raises(ConfigError, match="unknown test set 'Rotatio'"):
+        test_sets("paper", tmp_path, 1, 2, 8, only=["Rotatio"])
+    sets = test_sets("paper", tmp_path, 1, 2, 8, only=["Rotation"])
+    assert list(sets) == ["Rotation"] and sets["Rotation"].exists()
