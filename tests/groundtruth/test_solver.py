@@ -151,42 +151,31 @@ def test_controls_shape_is_checked(settled_box):
         solver.step(state, np.zeros((3, 7)))
 
 
-def test_viscosity_damps_shear():
-    """A block with random particle velocities in zero gravity: higher XSPH viscosity removes relative motion faster."""
+def _shear_spread(c: float, substeps: int = 4) -> float:
+    """A block with random particle velocities in zero gravity after 10 frames of XSPH ``c``: the spread of vx."""
+    from fluidmanip.state import State
+
     s = 0.006
     pts = lattice([0, 0, 0], [8 * s, 8 * s, 8 * s], s).astype(np.float32)
     v0 = np.random.default_rng(0).normal(scale=0.05, size=pts.shape).astype(np.float32)
     scene = Scene("shear", (), np.zeros((2, 0, 7)), pts, settle_frames=0)
-    spread = {}
-    for c in (0.0, 0.1):
-        solver = PBFSolver(replace(PBFParams(), xsph=c, gravity=(0.0, 0.0, 0.0)))
-        state = solver.init(scene)
-        from fluidmanip.state import State
+    solver = PBFSolver(replace(PBFParams(), xsph=c, substeps=substeps, gravity=(0.0, 0.0, 0.0)))
+    state = State(solver.init(scene).positions, v0, np.zeros((0, 7)), 0)
+    for _ in range(10):
+        state = solver.step(state, np.zeros((0, 7)))
+    return float(np.std(state.velocities[:, 0]))
 
-        state = State(state.positions, v0, state.poses, 0)
-        for _ in range(10):
-            state = solver.step(state, np.zeros((0, 7)))
-        spread[c] = float(np.std(state.velocities[:, 0]))
-    assert spread[0.1] < 0.5 * spread[0.0]
+
+def test_viscosity_damps_shear():
+    """Higher XSPH viscosity removes relative motion faster."""
+    assert _shear_spread(0.1) < 0.5 * _shear_spread(0.0)
 
 
 def test_viscosity_per_second_does_not_depend_on_substeps():
     """XSPH is scaled by the substep length: 4 and 8 substeps damp the same shear by nearly the same amount."""
-    s = 0.006
-    pts = lattice([0, 0, 0], [8 * s, 8 * s, 8 * s], s).astype(np.float32)
-    v0 = np.random.default_rng(0).normal(scale=0.05, size=pts.shape).astype(np.float32)
-    scene = Scene("shear", (), np.zeros((2, 0, 7)), pts, settle_frames=0)
-    from fluidmanip.state import State
-
-    spread = {}
-    for sub in (4, 8):
-        solver = PBFSolver(replace(PBFParams(), xsph=0.1, substeps=sub, gravity=(0.0, 0.0, 0.0)))
-        state = State(solver.init(scene).positions, v0, np.zeros((0, 7)), 0)
-        for _ in range(10):
-            state = solver.step(state, np.zeros((0, 7)))
-        spread[sub] = float(np.std(state.velocities[:, 0]))
-    assert spread[8] == pytest.approx(spread[4], rel=0.1)
-    assert spread[4] < 0.5 * 0.05
+    four, eight = _shear_spread(0.1, 4), _shear_spread(0.1, 8)
+    assert eight == pytest.approx(four, rel=0.1)
+    assert four < 0.5 * 0.05
 
 
 @pytest.mark.parametrize("drag, mu", [(2.0, 0.0), (1.0, 0.2), (0.0, 0.0)])
