@@ -154,6 +154,7 @@ def build_graph(
     invariant: bool = False,
     contact_growth: bool = False,
     gravity: torch.Tensor | None = None,
+    density_rest: float | None = None,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -176,6 +177,9 @@ def build_graph(
             to the world (``r_object + |x_t - x_{t-1}|``), so a fast particle meets a wall's contact
             band before it can jump across it.
         gravity: ``[3]`` gravity per frame squared (m / frame^2), subtracted from ``invariant`` accelerations.
+        density_rest: when given, a last liquid feature ``rho / density_rest - 1`` with the kernel density
+            ``rho_i = sum_j (1 - |x_ij|^2 / r_liquid^2)^3`` over the particle and its ll neighbours (see
+            :func:`lattice_density`): the compression that pressure answers to, read off positions.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -193,6 +197,10 @@ def build_graph(
     else:
         liquid = vel.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * h)
         ll = (recv, send, _with_norm(x[send] - x[recv]))
+    if density_rest is not None:
+        r2 = ((x[send] - x[recv]) ** 2).sum(-1) / (r_liquid * r_liquid)
+        rho = 1.0 + scatter_add_1d(torch.clamp(1.0 - r2, min=0.0) ** 3, recv, x.shape[0])
+        liquid = torch.cat([liquid, (rho / density_rest - 1.0)[:, None]], -1)
     reach = torch.linalg.norm(vel[-1], dim=-1) if contact_growth else None
 
     pose_now = poses[-1]  # [Q, 7], pose at t+1
@@ -259,6 +267,19 @@ def build_graph(
     nodes = {"liquid": liquid, "object": obj_feat, "mesh": mesh_feat}
     return Graph(nodes, {"ll": ll, "ol": ol, "om": om, "mo": mo},
                  {k: [v.shape[0]] for k, v in nodes.items()})
+
+
+def scatter_add_1d(src: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:
+    return src.new_zeros(size).index_add_(0, index, src)
+
+
+def lattice_density(r_liquid_spacings: float) -> float:
+    """The kernel density of :func:`build_graph`'s ``density_rest`` feature at a site of a cubic lattice, for a
+    radius of ``r_liquid_spacings`` lattice spacings (self included): the liquid at rest reads 0."""
+    m = int(np.ceil(r_liquid_spacings))
+    g = np.arange(-m, m + 1)
+    r2 = (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) ** 2).sum(-1) / r_liquid_spacings**2
+    return float(np.sum(np.clip(1.0 - r2, 0.0, None) ** 3))
 
 
 def batch_graphs(graphs: list[Graph]) -> Graph:

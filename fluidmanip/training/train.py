@@ -52,13 +52,17 @@ def _device(cfg: TrainConfig) -> torch.device:
 def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
-    if (cfg.invariant_features or cfg.contact_growth) and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features and contact_growth apply to the full and ablated models, not {cfg.model!r}")
+    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth and density_feature apply to the full and ablated models, "
+                          f"not {cfg.model!r}")
+    from fluidmanip.graph.build import lattice_density
+
     if cfg.gravity_given and gravity_frame is None:
         raise ConfigError("gravity_given needs the data's gravity and frame time")
     return GraphSettings(r_liquid=cfg.r_liquid * spacing, r_object=cfg.r_object * spacing,
                          surface_velocity=cfg.surface_velocity or cfg.invariant_features, invariant=cfg.invariant_features,
-                         contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None, **graph)
+                         contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None,
+                         density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -69,6 +73,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
             "ol_dim": 11 if settings.surface_velocity else 8}
     if settings.invariant:
         args.update(liquid_dim=3 * (HISTORY - 1), ll_dim=7)
+    if settings.density_rest is not None:
+        args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
     return args
 
 

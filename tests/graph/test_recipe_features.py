@@ -98,3 +98,24 @@ def test_given_gravity_is_added_by_the_integrator():
     given, _ = advance(model, GraphSettings(**base, gravity=g), meshes, x, torch.zeros((5, 0, 7)), torch.zeros((0, 7)))
     torch.testing.assert_close(learned[-1], x[-1])
     torch.testing.assert_close(given[-1], x[-1] + torch.tensor(g, dtype=torch.float64))
+
+
+def test_density_feature_is_zero_at_rest_and_grows_under_compression():
+    from fluidmanip.graph.build import lattice_density
+
+    rest = lattice_density(1.8)
+    g = np.arange(9) * S
+    lat = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    x = torch.tensor(np.broadcast_to(lat, (6,) + lat.shape).copy())
+    meshes = SceneMeshes.from_arrays([], [], dtype=torch.float64)
+    none = torch.zeros((6, 0, 7), dtype=torch.float64)
+    centre = int(np.argmin(np.linalg.norm(lat - lat.mean(0), axis=1)))
+    d = build_graph(x, none, meshes, 1.8 * S, 2.4 * S, density_rest=rest).nodes["liquid"]
+    assert d.shape[1] == 16
+    assert abs(float(d[centre, -1])) < 1e-9
+    squeezed = build_graph(0.97 * x, none, meshes, 1.8 * S, 2.4 * S, density_rest=rest).nodes["liquid"]
+    assert float(squeezed[centre, -1]) > 0.05
+    # Differentiable in the positions (control needs it).
+    xr = x.clone().requires_grad_(True)
+    build_graph(xr, none, meshes, 1.8 * S, 2.4 * S, density_rest=rest).nodes["liquid"][:, -1].sum().backward()
+    assert torch.isfinite(xr.grad).all() and xr.grad.abs().sum() > 0

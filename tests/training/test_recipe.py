@@ -19,7 +19,7 @@ from test_learned_simulator import small_config
 @pytest.fixture(scope="module")
 def recipe_model(tiny_dataset, tmp_path_factory):
     cfg = small_config(tiny_dataset, tmp_path_factory.mktemp("recipe"), invariant_features=True, contact_growth=True,
-                       gravity_given=True, pushforward=2, pushforward_after=2, steps=6)
+                       gravity_given=True, density_feature=True, pushforward=2, pushforward_after=2, steps=6)
     return cfg, train(cfg, progress=False)
 
 
@@ -68,7 +68,7 @@ def test_recipe_checkpoint_rolls_out_with_its_options(recipe_model, tiny_dataset
     ck = C.load(result.checkpoint)
     assert ck["graph"]["invariant"] and ck["graph"]["contact_growth"] and ck["graph"]["surface_velocity"]
     assert ck["graph"]["gravity"][2] == pytest.approx(-9.81 / 3600.0)
-    assert ck["model_args"]["liquid_dim"] == 12 and ck["model_args"]["ll_dim"] == 7
+    assert ck["model_args"]["liquid_dim"] == 13 and ck["model_args"]["ll_dim"] == 7
     sim, _ = C.simulator_from_checkpoint(result.checkpoint)
     from fluidmanip.data.episodes import EpisodeFile
 

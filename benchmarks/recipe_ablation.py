@@ -1,0 +1,76 @@
+"""The training-recipe ablation table: checkpoints trained by configs/recipe/*.yaml, compared on the same
+held-out rollouts (raw network, no crossing projection, all frames) and the free-fall probe.
+
+    python benchmarks/recipe_ablation.py paper=runs/recipe/paper/checkpoint.pt physics=runs/recipe/physics/checkpoint.pt \
+        [--sets Rotation,Wine-Beaker] [--episodes 2] [--data-dir data/suite] [--out results/recipe]
+
+Per row: the options that differ from the first row's config, the steps trained, and per test set the
+mean Chamfer (mm) and the worst episode's leaks, poured-fraction gap and density gap. Writes
+``OUT/ablation.json`` and ``OUT/ablation.md``; rollout files go to ``OUT/rollouts`` (not committed).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import torch  # noqa: E402
+
+from fluidmanip import checkpoint as C  # noqa: E402
+from fluidmanip.evaluation import suite as S  # noqa: E402
+from fluidmanip.evaluation.probes import free_fall  # noqa: E402
+
+OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_size", "lr_init", "lr_final",
+           "invariant_features", "gravity_given", "contact_growth", "density_feature", "pushforward", "pushforward_after",
+           "surface_velocity")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rows", nargs="+", help="NAME=CHECKPOINT")
+    ap.add_argument("--sets", default="Rotation,Wine-Beaker")
+    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--data-dir", type=Path, default=Path("data/suite"))
+    ap.add_argument("--out", type=Path, default=Path("results/recipe"))
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    ckpts = dict(r.split("=", 1) for r in args.rows)
+    sets = S.test_sets("paper", args.data_dir, args.episodes, 2, None, only=args.sets.split(","))
+    rollouts = S.run_rollouts({k: Path(v) for k, v in ckpts.items()}, sets, args.out, episodes=args.episodes)
+    summary = S.summarize(rollouts)
+    base = None
+    rows = []
+    for name, path in ckpts.items():
+        ck = C.load(path)
+        cfg = ck["config"]
+        base = base or cfg
+        sim, _ = C.simulator_from_checkpoint(path)
+        rows.append({"name": name, "checkpoint": path, "steps": int(ck["step"]),
+                     "differs": {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)},
+                     "free_fall": free_fall(sim, float(ck["spacing"])), "sets": summary[name]})
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "ablation.json").write_text(json.dumps(rows, indent=1))
+    names = list(sets)
+    head = "| row | options | steps | " + " | ".join(f"{n} Chamfer mm / leaks / poured gap / density gap" for n in names) + " | free fall a/g |"
+    lines = [head, "|" + "---|" * (4 + len(names))]
+    for r in rows:
+        opts = ", ".join(f"{k}={v}" for k, v in r["differs"].items()) or "(first row)"
+        cells = []
+        for n in names:
+            s = r["sets"][n]
+            cells.append(f"{s['chamfer_mm_mean']:.1f} / {100 * s['leak_fraction_max']:.0f} % / {s['poured_gap_max']:.2f} / "
+                         f"{100 * s['density_gap_max']:.0f} %")
+        lines.append(f"| {r['name']} | {opts} | {r['steps']} | " + " | ".join(cells) + f" | {r['free_fall']['acceleration_over_g']:.2f} |")
+    text = "\n".join(lines) + "\n"
+    (args.out / "ablation.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
