@@ -104,9 +104,9 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 
 
 def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple],
-               generator: torch.Generator) -> torch.Tensor:
-    """Mean squared error of normalized accelerations over ``windows``: ``(episode, frame)`` or
-    ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
+               generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0) -> torch.Tensor:
+    """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
+    or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
     for win in windows:
         i, t = win[0], win[1]
@@ -118,7 +118,11 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
     g = batch_graphs(graphs)
     inner = model.module if hasattr(model, "module") else model
     pred = model(g)
-    return torch.mean((pred - inner.target(torch.cat(targets))) ** 2)
+    target = inner.target(torch.cat(targets))
+    if loss == "huber":
+        # Scaled so that it equals the squared error below the switch point.
+        return 2.0 * torch.nn.functional.huber_loss(pred, target, delta=huber_delta)
+    return torch.mean((pred - target) ** 2)
 
 
 def sample_window(episodes: EpisodeSet, rng: np.random.Generator, max_unroll: int) -> tuple[int, int, int]:
@@ -164,6 +168,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     ``stop_after`` ends this run after that many total steps with a checkpoint, as a time-boxed job
     would; a later ``resume`` continues exactly where it stopped (same weights, optimizer, sampling).
     """
+    if cfg.loss not in ("mse", "huber"):
+        raise ConfigError(f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
     rank, world = _distributed()
     device = _device(cfg)
     out = Path(cfg.out)
@@ -235,7 +241,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             group["lr"] = learning_rate(cfg, step)
         windows = [sample_window(episodes, rng, cfg.pushforward if step >= cfg.pushforward_after else 0)
                    for _ in range(cfg.batch_size)]
-        loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen)
+        loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

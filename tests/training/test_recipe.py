@@ -90,3 +90,15 @@ def test_options_refuse_the_baselines():
     cfg = TrainConfig(train=("x",), invariant_features=True, latent=8, processor_steps=1)
     model = build_model("full", **model_args_for(cfg, settings_for(cfg, 0.006)))
     assert model.in_norm["liquid"].mean.shape[0] == 12 and model.in_norm["ll"].mean.shape[0] == 7
+
+
+def test_huber_loss_equals_squared_error_for_small_residuals_and_grows_linearly(recipe_model, tiny_dataset):
+    cfg, result = recipe_model
+    episodes = EpisodeSet([str(tiny_dataset)])
+    settings = settings_for(cfg, episodes.spacing, episodes.gravity_frame)
+    win = [(0, 9, 0)]
+    mse = batch_loss(result.model, episodes, settings, 0.0, win, torch.Generator(), "mse")
+    near = batch_loss(result.model, episodes, settings, 0.0, win, torch.Generator(), "huber", huber_delta=1e6)
+    torch.testing.assert_close(near, mse)
+    far = batch_loss(result.model, episodes, settings, 0.0, win, torch.Generator(), "huber", huber_delta=1e-3)
+    assert far < mse
