@@ -38,10 +38,11 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=Path("data/suite"))
     ap.add_argument("--out", type=Path, default=Path("results/recipe"))
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--frames", type=int, default=None, help="test episodes' length (default 415)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ckpts = dict(r.split("=", 1) for r in args.rows)
-    sets = S.test_sets("paper", args.data_dir, args.episodes, 2, None, only=args.sets.split(","))
+    sets = S.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
     rollouts = S.run_rollouts({k: Path(v) for k, v in ckpts.items()}, sets, args.out, episodes=args.episodes)
     summary = S.summarize(rollouts)
     base = None

@@ -17,6 +17,7 @@ from fluidmanip.simulator import GraphSettings, LearnedSimulator
 from fluidmanip import checkpoint as C
 from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import learning_rate, train
+from learned_fixtures import small_config
 
 
 def test_integrator_round_trip(rng):
@@ -57,14 +58,6 @@ def test_learning_rate_decays_from_init_to_final():
     assert learning_rate(cfg, 0) == pytest.approx(1e-4)
     assert learning_rate(cfg, 100) == pytest.approx(1e-6)
     assert learning_rate(cfg, 50) == pytest.approx(1e-5)
-
-
-def small_config(tiny_dataset, out, **kw):
-    base = dict(train=(str(tiny_dataset),), valid=str(tiny_dataset), out=str(out), latent=16, processor_steps=2,
-                steps=8, batch_size=2, stats_samples=8, checkpoint_every=4, valid_every=4, valid_windows=2,
-                valid_rollout_frames=12, log_every=2)
-    base.update(kw)
-    return TrainConfig(**base)
 
 
 def test_train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):

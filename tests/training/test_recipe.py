@@ -13,7 +13,7 @@ from fluidmanip.simulator import make_graph
 from fluidmanip.training.train import batch_loss, model_args_for, sample_window, settings_for, train, unrolled_inputs
 from fluidmanip.models.registry import build_model
 
-from test_learned_simulator import small_config
+from learned_fixtures import small_config
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,50 @@
+"""The benchmark scripts the README documents, run with reduced sizes."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def script(name, *args):
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE", PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name), *map(str, args)], capture_output=True, text=True,
+                       env=env, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
+
+
+def test_train_step_benchmark(tiny_dataset, tmp_path):
+    out = tmp_path / "ts.json"
+    r = script("train_step.py", tiny_dataset, "--steps", "2", "--sizes", "1x8", "--out", out, "--set", "pushforward=1")
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["windows_per_s"] > 0 and abs(sum(row["share"].values()) - 1.0) < 0.01
+    assert row["pushforward"] == 1 and "windows/s" in r.stdout
+
+
+def test_recipe_ablation_script(tiny_dataset, tmp_path):
+    from fluidmanip.training.train import train
+    from learned_fixtures import small_config
+
+    a = train(small_config(tiny_dataset, tmp_path / "a", steps=2), progress=False)
+    b = train(small_config(tiny_dataset, tmp_path / "b", steps=2, invariant_features=True, gravity_given=True), progress=False)
+    script("recipe_ablation.py", f"plain={a.checkpoint}", f"physics={b.checkpoint}", "--sets", "Rotation", "--episodes", "1",
+           "--frames", "14", "--data-dir", tmp_path / "sets", "--out", tmp_path / "abl")
+    rows = json.loads((tmp_path / "abl" / "ablation.json").read_text())
+    assert [r["name"] for r in rows] == ["plain", "physics"]
+    assert rows[1]["differs"] == {"invariant_features": True, "gravity_given": True}
+    assert "Rotation" in rows[0]["sets"] and "free_fall" in rows[0]
+    assert "| physics |" in (tmp_path / "abl" / "ablation.md").read_text()
+
+
+@pytest.mark.parametrize("flag", ["--skip-validation"])
+def test_groundtruth_speed_benchmark(tmp_path, flag):
+    out = tmp_path / "gt.json"
+    r = script("groundtruth.py", flag, "--frames", "3", "--sizes", "0.012", "--out", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert rows[0]["ms_per_frame"] > 0 and "ms/frame" in r.stdout
