@@ -44,6 +44,9 @@ def cmd_generate(args) -> int:
     summary = generate(args.scene, args.episodes, args.seed, args.out, device=args.device, workers=args.workers,
                        shard=args.shard, params=_solver_params(args), frames=args.frames, progress=not args.quiet)
     print(json.dumps(summary))
+    if summary.get("speed_clamped"):
+        print(f"warning: the ground truth clamped {summary['speed_clamped']} particle speeds to max_speed; "
+              "raise max_speed in --solver-config if the scene is meant to move that fast", file=sys.stderr)
     return 0
 
 

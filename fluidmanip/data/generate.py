@@ -108,10 +108,10 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
         E.write_root(f, meta)
         E.write_episode(f, index, positions, scene.poses, objects, meshes,
                         {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name, "viscosity": run_params.xsph, "friction": run_params.friction,
-                         "substeps": run_params.substeps})
+                         "substeps": run_params.substeps, "speed_clamped": solver.clamped_total})
     os.replace(tmp, part_path)
     return {"index": index, "particles": len(scene.particles), "settle_s": t1 - t0,
-            "ms_per_frame": 1000.0 * (t2 - t1) / max(scene.frames - 1, 1)}
+            "ms_per_frame": 1000.0 * (t2 - t1) / max(scene.frames - 1, 1), "speed_clamped": solver.clamped_total}
 
 
 def _same_settings(path: Path, meta: dict) -> None:
@@ -254,4 +254,6 @@ def generate(scene: str, episodes: int, seed: int, out: str | Path, device: str 
         "missing": sorted(set(range(episodes)) - present),
         "ms_per_frame": float(np.mean([s["ms_per_frame"] for s in stats])) if stats else None,
         "particles": sorted({s["particles"] for s in stats}),
+        # Particle-substeps whose speed the ground truth clamped to max_speed (0 unless something exploded).
+        "speed_clamped": int(sum(s["speed_clamped"] for s in stats)),
     }

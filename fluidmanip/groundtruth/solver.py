@@ -112,6 +112,7 @@ class PBFSolver:
         self._n = -1
         self.last_clamped = 0  # particles whose speed the last frame's prediction clamped (summed over substeps)
         self.clamped_total = 0  # the same, summed since init()
+        self.settle_windows = 0  # undamped settling windows the last init() ran
 
     # ------------------------------------------------------------------ set-up
     def _allocate(self, n: int, q: int) -> None:

@@ -56,7 +56,8 @@ class Scene:
         poses: ``[T, Q, 7]`` world poses per frame (``T`` frames including frame 0).
         particles: ``[N, 3]`` world positions of the liquid before settling.
         dt: seconds per frame.
-        settle_frames: frames simulated at the frame-0 poses before frame 0 is recorded.
+        settle_frames: damped frames simulated at the frame-0 poses before frame 0 is recorded (the ground
+            truth then runs undamped until the kinetic energy stops falling; 0 starts as seeded).
         info: free-form facts about the episode (seed, motion parameters), stored in files.
     """
 

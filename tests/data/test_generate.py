@@ -160,3 +160,12 @@ def test_validation_reports_incomplete_episodes(tmp_path, scene_file):
         f["episodes"]["00000"].attrs["complete"] = False
     info, problems = E.validate(out)
     assert info["episodes"] == 0 and any("incomplete" in p for p in problems)
+
+
+def test_speed_clamp_is_reported(tmp_path, scene_file):
+    fine = G.generate(str(scene_file), 1, 3, tmp_path / "fine.h5", progress=False)
+    assert fine["speed_clamped"] == 0
+    slow = G.generate(str(scene_file), 1, 3, tmp_path / "slow.h5", progress=False, params=PBFParams(max_speed=0.05))
+    assert slow["speed_clamped"] > 0
+    with E.EpisodeFile(tmp_path / "slow.h5") as ef:
+        assert ef.load(0).attrs["speed_clamped"] == slow["speed_clamped"]
