@@ -1,5 +1,5 @@
 # Recipe ablation, row "paper": the paper's plain recipe (absolute velocities as node features, gravity
-# learned, one-step loss, fixed contact band) at the size this 2-core CPU trains in ~40 minutes.
+# learned, one-step loss, fixed contact band) at the size this 2-core CPU trains in about an hour with four runs sharing the 2 cores.
 #   fluidmanip train --config configs/recipe/paper.yaml
 # Data: the 90 training episodes and the 4 validation episodes of configs/demo.yaml.
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
@@ -10,7 +10,7 @@ latent: 48
 processor_steps: 4
 mlp_layers: 2
 batch_size: 2
-steps: 5000
+steps: 3000
 lr_init: 5.0e-4
 lr_final: 1.0e-5
 stats_samples: 200

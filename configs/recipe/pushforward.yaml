@@ -1,5 +1,5 @@
 # Recipe ablation, row "pushforward": the "density" row trained with up to 3 unrolled learned steps (no gradient)
-# before the loss step from step 1000 on (pushforward, as LagrangeBench does).
+# before the loss step from step 600 on (pushforward, as LagrangeBench does).
 #   fluidmanip train --config configs/recipe/pushforward.yaml
 # Data: the 90 training episodes and the 4 validation episodes of configs/demo.yaml.
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
@@ -10,7 +10,7 @@ latent: 48
 processor_steps: 4
 mlp_layers: 2
 batch_size: 2
-steps: 5000
+steps: 3000
 lr_init: 5.0e-4
 lr_final: 1.0e-5
 stats_samples: 200
@@ -23,4 +23,4 @@ gravity_given: true
 contact_growth: true
 density_feature: true
 pushforward: 3
-pushforward_after: 1000
+pushforward_after: 600

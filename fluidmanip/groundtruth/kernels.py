@@ -235,6 +235,15 @@ def wall_drag(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, keep: float, mu: float, dn: 
     return p1 - tang * (1.0 - left / tl)
 
 
+@wp.func
+def contact_mu(mu: float, count: int, film_mu: float, film_n: int):
+    """Coulomb coefficient of a particle in contact: ``mu``, plus ``film_mu`` when it has fewer than
+    ``film_n`` neighbours within h (a film or a drop at a contact line, not the bulk)."""
+    if count < film_n:
+        return mu + film_mu
+    return mu
+
+
 @wp.kernel
 def collide_mesh(
     mesh: wp.uint64,
@@ -247,6 +256,9 @@ def collide_mesh(
     band: float,
     keep: float,
     mu: float,
+    counts: wp.array(dtype=wp.int32),
+    film_mu: float,
+    film_n: int,
     ccd: int,
 ):
     """Keep particles ``rs`` outside a moving watertight mesh; drag those within ``band`` of it.
@@ -286,8 +298,9 @@ def collide_mesh(
         n = nn
         hit = True
     if hit or contact:
-        if keep < 1.0 or mu > 0.0:
-            p1 = wall_drag(p0, p1, n, keep, mu, wp.max(wp.dot(p1 - p_in, n), 0.0))
+        mu_i = contact_mu(mu, counts[i], film_mu, film_n)
+        if keep < 1.0 or mu_i > 0.0:
+            p1 = wall_drag(p0, p1, n, keep, mu_i, wp.max(wp.dot(p1 - p_in, n), 0.0))
         xp[i] = wp.transform_point(xf_cur, p1)
 
 
@@ -301,6 +314,9 @@ def collide_plane(
     band: float,
     keep: float,
     mu: float,
+    counts: wp.array(dtype=wp.int32),
+    film_mu: float,
+    film_n: int,
 ):
     """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space; friction on those within ``band``."""
     i = wp.tid()
@@ -309,8 +325,9 @@ def collide_plane(
         p0 = to_body(xf_prev, x[i])
         dn = wp.max(rs - p1[2], 0.0)
         p1 = wp.vec3(p1[0], p1[1], wp.max(p1[2], rs))
-        if keep < 1.0 or mu > 0.0:
-            p1 = wall_drag(p0, p1, wp.vec3(0.0, 0.0, 1.0), keep, mu, dn)
+        mu_i = contact_mu(mu, counts[i], film_mu, film_n)
+        if keep < 1.0 or mu_i > 0.0:
+            p1 = wall_drag(p0, p1, wp.vec3(0.0, 0.0, 1.0), keep, mu_i, dn)
         xp[i] = wp.transform_point(xf_cur, p1)
 
 

@@ -22,8 +22,10 @@ class PBFParams:
     xsph: float = 0.01  # XSPH viscosity c per reference substep of 1/240 s (scaled by substep / (1/240 s), so the smoothing per second does not depend on the substep count)
     max_speed: float = 12.0  # particle speed clamp (m/s), applied in the prediction only; free fall reaches it after 7.3 m; counted in `clamped`
     separation: float = 0.5  # particle-to-surface rest distance r_s in units of s
-    friction: float = 1.0  # wall drag rate k (1/s): a particle in contact keeps exp(-k t) of its tangential velocity relative to the wall; 0 is a slip wall, .inf no-slip
+    friction: float = 0.5  # wall drag rate k (1/s): a particle in contact keeps exp(-k t) of its tangential velocity relative to the wall; 0 is a slip wall, .inf no-slip
     coulomb: float = 0.0  # kinetic Coulomb coefficient of the wall contact: a sliding particle decelerates by coulomb x its normal acceleration
+    film_coulomb: float = 0.5  # extra Coulomb coefficient for particles with fewer than film_neighbours neighbours within h: contact-line pinning of films and drops
+    film_neighbours: int = 10  # neighbour count below which a particle counts as film (a lattice monolayer has 8 within h = 2 s, a double layer 17, the bulk 32)
     contact_band: float = 1.0  # distance from a surface (units of s) within which a particle feels the wall drag: the first layer (at r_s = 0.5 s), not the second (1.5 s)
     boundary_density: bool = True  # walls contribute density, so the liquid does not thin next to them
     ccd: bool = True  # continuous collision check (ray along the body-relative path) against tunnelling
@@ -37,8 +39,8 @@ class PBFParams:
             raise ValueError("substeps and iterations must be at least 1")
         if not self.friction >= 0.0:
             raise ValueError("friction is a wall drag rate in 1/s and must be >= 0 (.inf for a no-slip wall)")
-        if not self.coulomb >= 0.0:
-            raise ValueError("coulomb must be >= 0")
+        if not (self.coulomb >= 0.0 and self.film_coulomb >= 0.0):
+            raise ValueError("coulomb and film_coulomb must be >= 0")
         if not self.separation < self.contact_band:
             raise ValueError("contact_band must exceed separation (both in units of spacing)")
         if not self.max_speed > 0.0:

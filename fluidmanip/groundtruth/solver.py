@@ -230,16 +230,16 @@ class PBFSolver:
             # on it, and again last, in case a mesh pushed a particle down.
             planes = [b for b in range(q) if self.plane[b]]
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, band, keep, p.coulomb], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, band, keep, p.coulomb, self.counts, p.film_coulomb, p.film_neighbours], device=dev)
             for b in range(q):
                 if not self.plane[b]:
                     wp.launch(
                         K.collide_mesh, n,
-                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, band, keep, p.coulomb, int(p.ccd)],
+                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, band, keep, p.coulomb, self.counts, p.film_coulomb, p.film_neighbours, int(p.ccd)],
                         device=dev,
                     )
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, rs, 1.0, 0.0], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, rs, 1.0, 0.0, self.counts, 0.0, 0], device=dev)
             wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub], device=dev)
             if p.xsph > 0.0:
                 wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)

@@ -5,7 +5,8 @@ benchmark ``benchmarks/groundtruth.py`` (and ``fluidmanip validate``) print them
 so that they are rerun after every solver change. The checks:
 
 - :func:`incline`: one particle sliding down a 30 degree incline under the wall friction; its speed
-  after 1 s against the analytic ``v(t) = g (sin(a) - mu cos(a)) / k (1 - exp(-k t))``.
+  after 1 s against the analytic ``v(t) = g (sin(a) - mu cos(a)) / k (1 - exp(-k t))`` (a lone
+  particle is film: ``mu = coulomb + film_coulomb``).
 - :func:`dam_break`: the surge front of a collapsing column (width ``a``, height ``2a``) against
   Martin & Moyce (1952), Phil. Trans. R. Soc. A 244, 312-324, Fig. 3 (``n^2 = 2``, ``a = 2.25 in``).
 - :func:`orifice`: a tank draining through a square hole in its bottom; discharge coefficient
@@ -83,7 +84,9 @@ def incline(params: PBFParams, angle_deg: float = 30.0, seconds: float = 1.0) ->
     traj = simulate(scene, params)
     v = (traj[-1, 0] - traj[-2, 0]) * 60.0
     k = params.friction
-    drive = max(G * (math.sin(a) - params.coulomb * math.cos(a)), 0.0)  # Coulomb: deceleration mu g cos(a)
+    # Coulomb: deceleration mu g cos(a); a lone particle is film, so film_coulomb adds to it.
+    mu = params.coulomb + (params.film_coulomb if params.film_neighbours > 0 else 0.0)
+    drive = max(G * (math.sin(a) - mu * math.cos(a)), 0.0)
 
     def law(t: float) -> float:
         return drive * (t if k == 0 else (1 - math.exp(-k * t)) / k)

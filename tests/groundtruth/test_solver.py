@@ -184,10 +184,20 @@ def test_wall_friction_is_a_law_per_second(drag, mu):
     v = g (sin a - mu cos a) (1 - exp(-k t)) / k at 4 and at 8 substeps alike."""
     from fluidmanip.groundtruth.validation import incline
 
-    rows = [incline(replace(PBFParams(), substeps=sub, friction=drag, coulomb=mu)) for sub in (4, 8)]
+    rows = [incline(replace(PBFParams(), substeps=sub, friction=drag, coulomb=mu, film_coulomb=0.0)) for sub in (4, 8)]
     for r in rows:
         assert r["speed"] == pytest.approx(r["law"], rel=0.02)
     assert rows[0]["speed"] == pytest.approx(rows[1]["speed"], rel=0.02)
+
+
+def test_a_lone_particle_is_film_and_feels_the_film_coulomb_term():
+    from fluidmanip.groundtruth.validation import incline
+
+    held = incline(replace(PBFParams(), film_coulomb=0.6))  # tan 30 deg = 0.577: static
+    slides = incline(replace(PBFParams(), film_coulomb=0.3))
+    assert held["speed"] < 1e-3 and slides["speed"] == pytest.approx(slides["law"], rel=0.02)
+    bulk = incline(replace(PBFParams(), film_coulomb=0.6, film_neighbours=0))  # no particle counts as film
+    assert bulk["speed"] > 1.0
 
 
 def test_no_slip_wall_holds_a_particle_on_an_incline():

@@ -17,12 +17,15 @@ def test_orifice_measures_a_draining_jet():
     assert r["Q_m3_s"] == pytest.approx(r["Cd"] * (4 * 0.006) ** 2 * math.sqrt(2 * 9.81 * r["head_m"]))
 
 
-def test_floor_film_spreads_and_coulomb_stops_it():
-    slip = V.floor_film(PBFParams(), side=5, seconds=1.0)
-    held = V.floor_film(PBFParams(coulomb=0.6), side=5, seconds=1.0)
-    cube = np.sqrt(2.0) * 2 * 0.006 / np.sqrt(3.0)  # RMS radius of the 5 x 5 footprint, roughly
-    assert slip["radius_end"] > 3 * cube and slip["monolayer"] > 0.9
-    assert held["radius_end"] < 0.25 * slip["radius_end"] and held["frozen"] > 0.5 > slip["frozen"]
+def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
+    """Without film friction a monolayer has no pressure left and slides apart; the default film Coulomb
+    term stops it once it is one particle thick."""
+    pinned = V.floor_film(PBFParams(), side=5, seconds=1.0)
+    slips = V.floor_film(PBFParams(film_coulomb=0.0), side=5, seconds=1.0)
+    assert pinned["monolayer"] > 0.9 and slips["monolayer"] > 0.9
+    assert pinned["radius_end"] < 0.25 * slips["radius_end"] and pinned["frozen"] > 0.5 > slips["frozen"]
+    # It did spread: the 5 x 5 footprint's RMS radius is 1.4 spacings.
+    assert pinned["radius_end"] > 2.0 * 1.4 * 0.006
 
 
 def test_rest_reports_density_and_jitter():
