@@ -69,7 +69,7 @@ class SceneConfig:
     dt: float = 1.0 / 60.0  # seconds per frame
     settle_frames: int = 40  # damped frames at the initial poses before frame 0, then undamped until the kinetic energy stops falling
     viscosity: float | None = None  # XSPH viscosity c of this scene's liquid; None keeps the solver's (0.01)
-    wall_friction: float | None = None  # wall drag rate k (1/s): tangential velocity relative to a wall decays as exp(-k t) in contact; .inf is no-slip; None keeps the solver's (1.0)
+    wall_friction: float | None = None  # wall drag rate k (1/s): tangential velocity relative to a wall decays as exp(-k t) in contact; .inf is no-slip; None keeps the solver's (0.5)
     info: dict = field(default_factory=dict)  # free-form facts (generator family, seed, motion draws)
 
 

@@ -63,7 +63,7 @@ def test_round_trip_matches_direct_simulation(tmp_path, scene_file):
 
 
 @pytest.mark.parametrize("field, value, attr, default", [("viscosity", 0.2, "viscosity", 0.01),
-                                                      ("wall_friction", 40.0, "friction", 1.0)])
+                                                      ("wall_friction", 40.0, "friction", 0.5)])
 def test_scene_solver_settings_reach_the_solver(tmp_path, scene_file, field, value, attr, default):
     cfg = yaml.safe_load(scene_file.read_text())
     cfg[field] = value
