@@ -92,7 +92,7 @@ def validate(out: Path, orifice_holes: list[int]) -> None:
     incl = [V.incline(replace(base, substeps=s)) for s in (4, 8)]
     orif = [V.orifice(base, hole=h) for h in orifice_holes]
     rest = V.rest(base)
-    start = V.episode_start(base, "rotation", seeds=(0, 1)) + V.episode_start(base, "wine_beaker", seeds=(0,))
+    start = V.episode_start(base, "rotation", episodes=(0, 1)) + V.episode_start(base, "wine_beaker", episodes=(0,))
     film = V.floor_film(base)
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "solver": base.__dict__,
               "dam_break": dam, "incline": incl, "orifice": orif, "rest": rest, "episode_start": start, "floor_film": film,
@@ -107,7 +107,7 @@ def validate(out: Path, orifice_holes: list[int]) -> None:
         print(f"orifice {r['hole_spacings']} spacings: Cd {r['Cd']:.2f} (sharp 0.61)  Cv {r['Cv']:.2f} (0.97)  head {r['head_m'] * 1000:.0f} mm")
     print(f"rest: density mean {rest['density_mean']:.4f} p99 {rest['density_p99']:.4f}, jitter {rest['jitter']:.2f} m/s^2")
     for r in start:
-        print(f"start {r['family']} seed {r['seed']}: sinks {r['drop_mm']:.2f} mm in 1 s, jitter first 10 frames "
+        print(f"start {r['family']} episode {r['episode']}: sinks {r['drop_mm']:.2f} mm in 1 s, jitter first 10 frames "
               f"{r['jitter_first10']:.2f} m/s^2 = {r['jitter_ratio']:.2f} x its rest level")
     print(f"floor spill ({film['particles']}): RMS radius {film['radius_1s'] * 100:.1f} cm at 1 s, {film['radius_end'] * 100:.1f} cm at 2 s, "
           f"monolayer {film['monolayer']:.2f}, frozen {film['frozen']:.2f}")

@@ -56,7 +56,7 @@ def main() -> None:
                      "differs": {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)},
                      "free_fall": free_fall(sim, float(ck["spacing"])), "sets": summary[name]})
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "ablation.json").write_text(json.dumps(rows, indent=1))
+    (args.out / "ablation.json").write_text(json.dumps(rows))  # one line: it holds per-frame curves
     names = list(sets)
     head = "| row | options | steps | " + " | ".join(f"{n} Chamfer mm / leaks / poured gap / density gap" for n in names) + " | free fall a/g |"
     lines = [head, "|" + "---|" * (4 + len(names))]

@@ -30,6 +30,17 @@ class Kernel:
     wall_dmax: float
 
 
+@wp.struct
+class Friction:
+    """Wall friction of one substep (see :func:`wall_drag`)."""
+
+    band: float  # contact distance from the surface (m)
+    keep: float  # share of the tangential wall-relative velocity the viscous drag keeps, exp(-k dt)
+    mu: float  # kinetic Coulomb coefficient of every particle in contact
+    film_mu: float  # extra Coulomb coefficient of film particles
+    film_n: int  # fewer neighbours than this within h make a particle film
+
+
 @wp.func
 def w_poly6(k: Kernel, r2: float):
     x = k.h2 - r2
@@ -236,12 +247,15 @@ def wall_drag(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, keep: float, mu: float, dn: 
 
 
 @wp.func
-def contact_mu(mu: float, count: int, film_mu: float, film_n: int):
-    """Coulomb coefficient of a particle in contact: ``mu``, plus ``film_mu`` when it has fewer than
-    ``film_n`` neighbours within h (a film or a drop at a contact line, not the bulk)."""
-    if count < film_n:
-        return mu + film_mu
-    return mu
+def apply_friction(p0: wp.vec3, p1: wp.vec3, n: wp.vec3, f: Friction, count: int, dn: float):
+    """:func:`wall_drag` with the particle's Coulomb coefficient: ``f.mu``, plus ``f.film_mu`` when it has
+    fewer than ``f.film_n`` neighbours within h (a film or a drop at a contact line, not the bulk)."""
+    mu = f.mu
+    if count < f.film_n:
+        mu = mu + f.film_mu
+    if f.keep < 1.0 or mu > 0.0:
+        return wall_drag(p0, p1, n, f.keep, mu, dn)
+    return p1
 
 
 @wp.kernel
@@ -253,21 +267,17 @@ def collide_mesh(
     xp: wp.array(dtype=wp.vec3),
     rs: float,
     max_dist: float,
-    band: float,
-    keep: float,
-    mu: float,
+    f: Friction,
     counts: wp.array(dtype=wp.int32),
-    film_mu: float,
-    film_n: int,
     ccd: int,
 ):
-    """Keep particles ``rs`` outside a moving watertight mesh; drag those within ``band`` of it.
+    """Keep particles ``rs`` outside a moving watertight mesh; friction on those within ``f.band`` of it.
 
     The continuous check casts a ray along the particle's path relative to the body, from its
     start position in the previous body frame to its predicted position in the current one;
     a front-face hit means it crossed the surface, and it is stopped at the hit point. Particles
-    in contact (projected, or closer than ``band`` to the surface) keep ``keep`` of their
-    tangential motion relative to the body (:func:`wall_drag`).
+    in contact (projected, or closer than ``f.band`` to the surface) lose tangential motion relative
+    to the body by :func:`apply_friction`; ``counts`` are their neighbour counts.
     """
     i = wp.tid()
     p0 = to_body(xf_prev, x[i])
@@ -289,7 +299,7 @@ def collide_mesh(
     # A few passes settle particles in concave corners, where leaving one face can enter the other's margin.
     for it in range(3):
         found, c, nn, d, face, u, v = closest_signed(mesh, p1, max_dist)
-        if it == 0 and found and d < band:
+        if it == 0 and found and d < f.band:
             contact = True
             n = nn
         if not found or d >= rs * 0.999:
@@ -298,9 +308,7 @@ def collide_mesh(
         n = nn
         hit = True
     if hit or contact:
-        mu_i = contact_mu(mu, counts[i], film_mu, film_n)
-        if keep < 1.0 or mu_i > 0.0:
-            p1 = wall_drag(p0, p1, n, keep, mu_i, wp.max(wp.dot(p1 - p_in, n), 0.0))
+        p1 = apply_friction(p0, p1, n, f, counts[i], wp.max(wp.dot(p1 - p_in, n), 0.0))
         xp[i] = wp.transform_point(xf_cur, p1)
 
 
@@ -311,23 +319,17 @@ def collide_plane(
     x: wp.array(dtype=wp.vec3),
     xp: wp.array(dtype=wp.vec3),
     rs: float,
-    band: float,
-    keep: float,
-    mu: float,
+    f: Friction,
     counts: wp.array(dtype=wp.int32),
-    film_mu: float,
-    film_n: int,
 ):
-    """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space; friction on those within ``band``."""
+    """Keep particles ``rs`` above the plane ``z_b = 0`` of a (possibly moving) half-space; friction on those within ``f.band``."""
     i = wp.tid()
     p1 = to_body(xf_cur, xp[i])
-    if p1[2] < band:
+    if p1[2] < f.band:
         p0 = to_body(xf_prev, x[i])
         dn = wp.max(rs - p1[2], 0.0)
         p1 = wp.vec3(p1[0], p1[1], wp.max(p1[2], rs))
-        mu_i = contact_mu(mu, counts[i], film_mu, film_n)
-        if keep < 1.0 or mu_i > 0.0:
-            p1 = wall_drag(p0, p1, wp.vec3(0.0, 0.0, 1.0), keep, mu_i, dn)
+        p1 = apply_friction(p0, p1, wp.vec3(0.0, 0.0, 1.0), f, counts[i], dn)
         xp[i] = wp.transform_point(xf_cur, p1)
 
 

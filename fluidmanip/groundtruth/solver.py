@@ -200,8 +200,11 @@ class PBFSolver:
         sub = p.substeps
         h_sub = dt / sub
         k.xsph = p.xsph * h_sub / XSPH_REFERENCE_SUBSTEP
-        keep = p.drag_keep(h_sub)
-        band = p.band
+        friction = K.Friction()
+        friction.band, friction.keep, friction.mu = p.band, p.drag_keep(h_sub), p.coulomb
+        friction.film_mu, friction.film_n = p.film_coulomb, p.film_neighbours
+        clamp_only = K.Friction()  # the last plane pass: back above the plane, no friction
+        clamp_only.band, clamp_only.keep, clamp_only.mu, clamp_only.film_mu, clamp_only.film_n = p.rest_separation, 1.0, 0.0, 0.0, 0
         self.clamped.zero_()
         g = wp.vec3(*p.gravity)
         rs = p.rest_separation
@@ -230,16 +233,16 @@ class PBFSolver:
             # on it, and again last, in case a mesh pushed a particle down.
             planes = [b for b in range(q) if self.plane[b]]
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, band, keep, p.coulomb, self.counts, p.film_coulomb, p.film_neighbours], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, friction, self.counts], device=dev)
             for b in range(q):
                 if not self.plane[b]:
                     wp.launch(
                         K.collide_mesh, n,
-                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, band, keep, p.coulomb, self.counts, p.film_coulomb, p.film_neighbours, int(p.ccd)],
+                        inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, friction, self.counts, int(p.ccd)],
                         device=dev,
                     )
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, rs, 1.0, 0.0, self.counts, 0.0, 0], device=dev)
+                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, clamp_only, self.counts], device=dev)
             wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub], device=dev)
             if p.xsph > 0.0:
                 wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)

@@ -196,20 +196,21 @@ def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
             "jitter": float(_jitter(np.asarray(traj), scene.dt).mean())}
 
 
-def episode_start(params: PBFParams, family: str = "rotation", seeds: tuple[int, ...] = (0, 1), frames: int = 60) -> list[dict]:
+def episode_start(params: PBFParams, family: str = "rotation", episodes: tuple[int, ...] = (0, 1), frames: int = 60,
+                  seed: int = 7) -> list[dict]:
     """A catalog episode's frame 0 held at its initial poses for ``frames`` frames: how far the liquid
     sinks (mm, mean height) and the jitter of the first 10 frames against that of the last 20."""
     from fluidmanip.scenes.catalog import generate_config
     from fluidmanip.scenes.config import build_scene
 
     rows = []
-    for seed in seeds:
-        cfg = generate_config(family, 7, seed, params.spacing)
+    for episode in episodes:
+        cfg = generate_config(family, seed, episode, params.spacing)
         scene = build_scene(cfg, params.spacing, params.rest_separation)
         scene = replace(scene, poses=np.repeat(scene.poses[:1], frames + 1, 0))
         traj = simulate(scene, params.for_particle_count(len(scene.particles)))
         j = _jitter(traj, scene.dt)
-        rows.append({"family": family, "seed": seed, "particles": len(scene.particles),
+        rows.append({"family": family, "seed": seed, "episode": episode, "particles": len(scene.particles),
                      "drop_mm": float(1000 * (traj[0, :, 2].mean() - traj[-1, :, 2].mean())),
                      "jitter_first10": float(j[:10].mean()), "jitter_rest": float(j[-20:].mean()),
                      "jitter_ratio": float(j[:10].mean() / j[-20:].mean())})

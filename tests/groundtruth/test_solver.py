@@ -57,14 +57,19 @@ def test_free_fall_matches_gravity():
     np.testing.assert_allclose(traj[:, :, :2].mean(1), np.broadcast_to(pts[:, :2].mean(0), (frames, 2)), atol=1e-5)
 
 
-@pytest.fixture(scope="module")
-def settled_box(box_container):
+def box_pool(box_container, particles: int, frames: int, settle: int) -> tuple[Scene, BodyMesh]:
+    """The open box at rest holding ``particles`` seeded from its bottom."""
     params = PBFParams()
     body = BodyMesh.from_trimesh(box_container)
-    poses = still(2)
-    pts = seed_liquid([body], poses[0], 0, 1200, params.spacing, params.rest_separation)
-    scene = Scene("rest", (obj("box", box_container),), poses, pts, settle_frames=150)
-    solver = PBFSolver(params)
+    poses = still(frames)
+    pts = seed_liquid([body], poses[0], 0, particles, params.spacing, params.rest_separation)
+    return Scene("pool", (obj("box", box_container),), poses, pts, settle_frames=settle), body
+
+
+@pytest.fixture(scope="module")
+def settled_box(box_container):
+    scene, body = box_pool(box_container, 1200, 2, 150)
+    solver = PBFSolver(PBFParams())
     return solver, solver.init(scene), body
 
 
@@ -227,10 +232,8 @@ def test_speed_clamp_moves_positions_with_the_clamped_velocity():
 def test_densities_belong_to_the_returned_state(box_container):
     """densities() is computed from the last returned positions (after collisions), also before any step."""
     params = PBFParams()
-    body = BodyMesh.from_trimesh(box_container)
-    poses = still(3)
-    pts = seed_liquid([body], poses[0], 0, 400, params.spacing, params.rest_separation)
-    scene = Scene("dens", (obj("box", box_container),), poses, pts, settle_frames=0)
+    scene, _ = box_pool(box_container, 400, 3, 0)
+    poses = scene.poses
     solver = PBFSolver(params)
     solver.init(scene)
     before = solver.densities()
@@ -248,7 +251,7 @@ def test_generated_episode_starts_at_rest():
     in its first 10 frames than 1.5x its own rest level (the seeding's gaps are closed before frame 0)."""
     from fluidmanip.groundtruth.validation import episode_start
 
-    (row,) = episode_start(PBFParams(), "rotation", seeds=(0,), frames=40)
+    (row,) = episode_start(PBFParams(), "rotation", episodes=(0,), frames=40)
     assert abs(row["drop_mm"]) < 0.5
     assert row["jitter_ratio"] <= 1.5
 
