@@ -36,6 +36,7 @@ class GraphSettings:
     gravity: tuple[float, float, float] | None = None  # gravity per frame^2 (m): given, not learned: the network predicts the rest
     density_rest: float | None = None  # kernel density of the liquid at rest: adds the compression rho / rho_rest - 1 as a liquid feature
     crossing_slip: bool = True  # the projection undoes only the normal part of a crossing (False: stop at the crossing point)
+    signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface (negative inside the solid)
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -45,7 +46,7 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
         return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
-                       settings.density_rest)
+                       settings.density_rest, settings.signed_walls)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

@@ -77,13 +77,17 @@ class EpisodeSet:
         return i, int(rng.integers(HISTORY, self.frames(i) - 1))
 
 
-def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
+                 correction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
-    the history, so the last input velocity has noise of std ``noise_std``. The target is the
-    acceleration that takes the noisy last position to the true next position plus the last
-    position's noise, so the model learns to undo velocity noise rather than to drift with it.
+    the history, so the last input position has noise of std ``noise_std``. With ``correction`` 0 (GNS)
+    the target takes the noisy last position to the true next position plus the last position's noise:
+    the model learns to undo velocity noise but keeps position errors. ``correction`` c in [0, 1] removes
+    the share c of the position noise as well (1: the target is the true next position), so the model
+    also learns to push a particle that has come too close to a wall or its neighbours back to where the
+    data keep it: the restoring response that a rollout's drift needs.
     """
     x = w.positions[:-1]
     target = w.positions[-1]
@@ -92,5 +96,5 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         vel_noise = torch.randn(x[1:].shape, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * (noise_std / h**0.5)
         pos_noise = torch.cat([torch.zeros_like(x[:1]), vel_noise.cumsum(0)], 0)
         x = x + pos_noise
-        target = target + pos_noise[-1]
+        target = target + (1.0 - correction) * pos_noise[-1]
     return x, acceleration(target, x[-1], x[-2])

@@ -155,6 +155,7 @@ def build_graph(
     contact_growth: bool = False,
     gravity: torch.Tensor | None = None,
     density_rest: float | None = None,
+    signed_walls: bool = False,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -180,6 +181,9 @@ def build_graph(
         density_rest: when given, a last liquid feature ``rho / density_rest - 1`` with the kernel density
             ``rho_i = sum_j (1 - |x_ij|^2 / r_liquid^2)^3`` over the particle and its ll neighbours (see
             :func:`lattice_density`): the compression that pressure answers to, read off positions.
+        signed_walls: append to ``ol`` the particle's signed distance to the surface (m, negative inside the
+            object's solid): ``c - p`` alone looks the same just in front of a wall and just behind it, so
+            a particle that has entered a wall could not tell which way is out.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -230,8 +234,8 @@ def build_graph(
         tri = TP.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
         p = x[hit]
         c = closest_on_feature(p, tri, uv[hit])
-        feats = [c - p, c - com_geo[k], torch.linalg.norm(c - p, dim=-1, keepdim=True),
-                 torch.linalg.norm(c - com_geo[k], dim=-1, keepdim=True)]
+        gap = torch.linalg.norm(c - p, dim=-1, keepdim=True)
+        feats = [c - p, c - com_geo[k], gap, torch.linalg.norm(c - com_geo[k], dim=-1, keepdim=True)]
         if invariant:
             # The coming displacement (t -> t+1) of the material surface point at c, relative to the
             # particle's last one.
@@ -242,10 +246,14 @@ def build_graph(
             # rigid motion v + w x r for small rotations), relative to the particle's own last one.
             c_prev = TP.apply(poses[-2, k], TP.apply_inverse(pose_now[k], c))
             feats.append((c - c_prev) - vel[-1, hit])
+        if signed_walls:
+            # The query's sign (inside / outside) is a discrete choice; the magnitude keeps its gradients.
+            inside = torch.as_tensor(dist, device=device)[hit] < 0
+            feats.append(torch.where(inside[:, None], -gap, gap))
         ol_recv.append(hit)
         ol_send.append(torch.full_like(hit, k))
         ol_feat.append(torch.cat(feats, -1))
-    f_ol = 8 + (3 if surface_velocity else 0)
+    f_ol = 8 + (3 if surface_velocity else 0) + (1 if signed_walls else 0)
     if ol_recv:
         ol = (torch.cat(ol_recv), torch.cat(ol_send), torch.cat(ol_feat))
     else:

@@ -31,7 +31,12 @@ class EdgeMLP(nn.Module):
     projecting node latents once per node and gathering the projections to edges does the same
     arithmetic as the concatenated form with far fewer multiplications when edges outnumber nodes.
     ``split=False`` runs the concatenated form (identical output; kept for the benchmark).
+    Gathers use :func:`torch.index_select`, whose backward is one ``index_add``; ``x[idx]`` would back-propagate
+    through an accumulating ``index_put`` that is about twice as slow on CPU (``gather="index"`` keeps that
+    form for the benchmark's before/after rows).
     """
+
+    gather = "select"
 
     def __init__(self, d_edge: int, d_recv: int, d_send: int, d_out: int, hidden: int = 128, layers: int = 2,
                  split: bool = True):
@@ -51,11 +56,15 @@ class EdgeMLP(nn.Module):
             de, dr, _ = self.d
             w = self.first.weight
             h = torch.nn.functional.linear(e, w[:, :de], self.first.bias)
-            h = h + torch.nn.functional.linear(v_recv, w[:, de:de + dr])[recv]
-            h = h + torch.nn.functional.linear(v_send, w[:, de + dr:])[send]
+            h = h + _gather(torch.nn.functional.linear(v_recv, w[:, de:de + dr]), recv, self.gather)
+            h = h + _gather(torch.nn.functional.linear(v_send, w[:, de + dr:]), send, self.gather)
         else:
-            h = self.first(torch.cat([e, v_recv[recv], v_send[send]], -1))
+            h = self.first(torch.cat([e, _gather(v_recv, recv, self.gather), _gather(v_send, send, self.gather)], -1))
         return self.rest(h)
+
+
+def _gather(x: torch.Tensor, index: torch.Tensor, how: str) -> torch.Tensor:
+    return torch.index_select(x, 0, index) if how == "select" else x[index]
 
 
 class Normalizer(nn.Module):

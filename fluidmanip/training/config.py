@@ -22,12 +22,14 @@ class TrainConfig:
     invariant_features: bool = False  # Galilean-invariant liquid features: accelerations and relative velocities instead of velocities
     contact_growth: bool = False  # the liquid-object radius grows with each particle's last displacement
     gravity_given: bool = False  # the integrator adds gravity; the network predicts the acceleration minus gravity
+    signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface, so a particle inside a wall knows the way out
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
     huber_delta: float = 1.0  # the Huber loss's switch point, in target standard deviations
     pushforward: int = 0  # at most this many learned steps (no gradient) unrolled before the loss step; 0: one-step training
     pushforward_after: int = 0  # gradient steps of one-step training before the unrolls begin
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
+    noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0

@@ -52,8 +52,8 @@ def _device(cfg: TrainConfig) -> torch.device:
 def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
-    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature) and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features, contact_growth and density_feature apply to the full and ablated models, "
+    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth, density_feature and signed_walls apply to the full and ablated models, "
                           f"not {cfg.model!r}")
     from fluidmanip.graph.build import lattice_density
 
@@ -62,7 +62,8 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
     return GraphSettings(r_liquid=cfg.r_liquid * spacing, r_object=cfg.r_object * spacing,
                          surface_velocity=cfg.surface_velocity or cfg.invariant_features, invariant=cfg.invariant_features,
                          contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None,
-                         density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None, **graph)
+                         density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None,
+                         signed_walls=cfg.signed_walls, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -70,7 +71,7 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
     from fluidmanip.graph.build import HISTORY
 
     args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
-            "ol_dim": 11 if settings.surface_velocity else 8}
+            "ol_dim": (11 if settings.surface_velocity else 8) + (1 if settings.signed_walls else 0)}
     if settings.invariant:
         args.update(liquid_dim=3 * (HISTORY - 1), ll_dim=7)
     if settings.density_rest is not None:
@@ -79,7 +80,7 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
 
 
 def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int, t: int, unroll: int, noise_std: float,
-                    generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    generator: torch.Generator, noise_correction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
     without gradient, so the loss step sees the model's own drift.
 
@@ -91,7 +92,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
     from fluidmanip.simulator import advance
 
     w = episodes.window(i, t)
-    x, a = noisy_inputs(w, noise_std, generator)
+    x, a = noisy_inputs(w, noise_std, generator, noise_correction)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
@@ -104,14 +105,15 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 
 
 def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple],
-               generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0) -> torch.Tensor:
+               generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0,
+               noise_correction: float = 0.0) -> torch.Tensor:
     """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
     or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
     for win in windows:
         i, t = win[0], win[1]
         unroll = win[2] if len(win) > 2 else 0
-        x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator)
+        x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction)
         graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
         g = gravity_tensor(settings, a)
         targets.append(a if g is None else a - g)
@@ -170,6 +172,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     """
     if cfg.loss not in ("mse", "huber"):
         raise ConfigError(f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
+    if not 0.0 <= cfg.noise_correction <= 1.0:
+        raise ConfigError(f"noise_correction must lie in [0, 1], got {cfg.noise_correction}")
     rank, world = _distributed()
     device = _device(cfg)
     out = Path(cfg.out)
@@ -205,7 +209,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         gen.set_state(ckpt["rng"][rank]["torch"])
     else:
         fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed,
-                        target_shift=settings.gravity)
+                        target_shift=settings.gravity, noise_correction=cfg.noise_correction)
     train_model = model
     if world > 1:
         for buf in model.buffers():  # every rank uses rank 0's statistics
@@ -241,7 +245,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             group["lr"] = learning_rate(cfg, step)
         windows = [sample_window(episodes, rng, cfg.pushforward if step >= cfg.pushforward_after else 0)
                    for _ in range(cfg.batch_size)]
-        loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta)
+        loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta,
+                          cfg.noise_correction)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

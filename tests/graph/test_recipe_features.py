@@ -119,3 +119,25 @@ def test_density_feature_is_zero_at_rest_and_grows_under_compression():
     xr = x.clone().requires_grad_(True)
     build_graph(xr, none, meshes, 1.8 * S, 2.4 * S, density_rest=rest).nodes["liquid"][:, -1].sum().backward()
     assert torch.isfinite(xr.grad).all() and xr.grad.abs().sum() > 0
+
+
+def test_signed_walls_tell_inside_from_outside():
+    """Two particles 2 mm from the top face of a box, one above it and one below it (inside the solid): the
+    unsigned features mirror each other, the signed distance is +2 mm and -2 mm."""
+    box = trimesh.creation.box([0.2, 0.2, 0.02])  # top face at z = 0.01
+    meshes = SceneMeshes.from_arrays([(box.vertices, box.faces)], [False], dtype=torch.float64)
+    x = torch.tensor([[0.0, 0.0, 0.012], [0.05, 0.0, 0.008]], dtype=torch.float64).expand(6, 2, 3).clone()
+    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    plain = build_graph(x, u, meshes, 1.5 * S, 2.4 * S)
+    signed = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, signed_walls=True)
+    r, _, f = signed.edges["ol"]
+    assert f.shape[1] == plain.edges["ol"][2].shape[1] + 1
+    by_particle = {int(i): row for i, row in zip(r, f)}
+    torch.testing.assert_close(by_particle[0][-1], torch.tensor(0.002, dtype=torch.float64))
+    torch.testing.assert_close(by_particle[1][-1], torch.tensor(-0.002, dtype=torch.float64))
+    torch.testing.assert_close(by_particle[0][2], -by_particle[1][2])  # c - p points down, then up
+    # The magnitude is differentiable in the particle's position (the sign is a discrete choice).
+    xg = x.clone().requires_grad_(True)
+    d = build_graph(xg, u, meshes, 1.5 * S, 2.4 * S, signed_walls=True).edges["ol"][2][:, -1].sum()
+    (grad,) = torch.autograd.grad(d, xg)
+    torch.testing.assert_close(grad[-1, :, 2], torch.tensor([1.0, 1.0], dtype=torch.float64))

@@ -6,6 +6,7 @@ import torch
 
 from fluidmanip import checkpoint as C
 from fluidmanip.data.windows import EpisodeSet, noisy_inputs
+from fluidmanip.errors import ConfigError
 from fluidmanip.graph.build import HISTORY
 from fluidmanip.integrator import next_position
 from fluidmanip.rollout import rollout
@@ -102,3 +103,22 @@ def test_huber_loss_equals_squared_error_for_small_residuals_and_grows_linearly(
     torch.testing.assert_close(near, mse)
     far = batch_loss(result.model, episodes, settings, 0.0, win, torch.Generator(), "huber", huber_delta=1e-3)
     assert far < mse
+
+
+@pytest.mark.parametrize("correction", [0.0, 0.5, 1.0])
+def test_noise_correction_removes_that_share_of_the_position_noise(tiny_dataset, correction):
+    """Integrating the target from the noisy inputs lands on the true next position plus (1 - c) times the
+    last input position's noise."""
+    episodes = EpisodeSet([str(tiny_dataset)])
+    w = episodes.window(0, 7)
+    x, a = noisy_inputs(w, 1e-3, torch.Generator().manual_seed(3), correction)
+    noise = x[-1] - w.positions[-2]
+    assert float(noise.abs().mean()) > 1e-4
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), w.positions[-1] + (1.0 - correction) * noise,
+                               atol=1e-6, rtol=0)
+
+
+def test_noise_correction_outside_zero_one_is_refused(tiny_dataset, tmp_path):
+    cfg = small_config(tiny_dataset, tmp_path, noise_correction=1.5)
+    with pytest.raises(ConfigError, match="noise_correction"):
+        train(cfg, progress=False)
