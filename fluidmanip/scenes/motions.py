@@ -94,14 +94,17 @@ def keyframes(pose0, frames, dt, keys: list, pivot=(0.0, 0.0, 0.0)):
     """Minimum-jerk motion through ``keys``: a list of ``[frame, [x, y, z], [rx, ry, rz]]``.
 
     Positions are world positions of the body's ``pivot``; rotations are rotation vectors (rad)
-    of the world orientation. Before the first key the body rests at ``pose0``.
+    of the world orientation. Before the first key the body rests at ``pose0``; after the last it
+    holds. Keys at or past ``frames`` are allowed and the motion is cut at the episode's end: frame t
+    depends on the keys alone, so a shorter episode is the first frames of a longer one (as for
+    every other motion), and a family's scripted motion fits any requested length.
     """
     pivot = np.asarray(pivot, dtype=np.float64)
     knots = [(0, P.apply(pose0, pivot), pose0[3:])]
     for key in keys:
         f, pos, rot = key
-        if not 0 < int(f) < frames or int(f) <= knots[-1][0]:
-            raise ValueError(f"key frames must increase within (0, {frames}), got {f}")
+        if int(f) <= knots[-1][0]:
+            raise ValueError(f"key frames must be positive and increase, got {f} after {knots[-1][0]}")
         knots.append((int(f), np.asarray(pos, dtype=np.float64), P.quat_from_rotvec(np.asarray(rot, dtype=np.float64))))
     out = np.empty((frames, 7))
     for t in range(frames):
@@ -186,16 +189,20 @@ def noise_bursts(frames: int, seed: int, bursts: int = 3, linear: float = 0.3, a
 def velocities(pose0, frames, dt, linear: list = (), angular: list = (), pivot=(0.0, 0.0, 0.0), smoothing=12,
                noise: dict | None = None):
     """Piecewise-constant velocities: ``linear`` / ``angular`` are lists of ``[start_frame, [vx, vy, vz]]`` (m/s, rad/s, world),
-    each holding until the next entry, smoothed over ``smoothing`` frames. ``noise`` adds :func:`noise_bursts`
-    (its keys: seed, bursts, linear, angular, length), smoothed over a quarter of ``smoothing`` so they stay abrupt."""
-    v = np.zeros((frames, 3))
-    w = np.zeros((frames, 3))
+    each holding until the next entry, smoothed over ``smoothing`` frames; entries past ``frames`` are cut off.
+    ``noise`` adds :func:`noise_bursts` (its keys: seed, bursts, linear, angular, length), smoothed over a quarter
+    of ``smoothing`` so they stay abrupt; the bursts are drawn within the episode's ``frames``."""
+    # The tables are filled past the episode's end before smoothing, so the last frames see a coming change as
+    # a longer episode would: a shorter episode is the first frames of a longer one (cut, not squeezed).
+    n = frames + max(int(smoothing), 1)
+    v = np.zeros((n, 3))
+    w = np.zeros((n, 3))
     for table, arr in ((linear, v), (angular, w)):
         table = sorted(table, key=lambda e: e[0])
         for k, (f, vec) in enumerate(table):
-            end = table[k + 1][0] if k + 1 < len(table) else frames
+            end = table[k + 1][0] if k + 1 < len(table) else n
             arr[int(f):int(end)] = vec
-    v, w = smooth(v, smoothing), smooth(w, smoothing)
+    v, w = smooth(v, smoothing)[:frames], smooth(w, smoothing)[:frames]
     if noise:
         nv, nw = noise_bursts(frames, **noise)
         v = v + smooth(nv, max(smoothing // 4, 1))

@@ -53,3 +53,34 @@ def test_two_jugs_split_into_solo_scenes():
     assert [len(s.particles) for s in solos] == [1000, 1000]
     np.testing.assert_array_equal(np.concatenate([s.particles for s in solos]), both.particles)
     np.testing.assert_array_equal(solos[0].poses, both.poses)
+
+
+@pytest.mark.parametrize("name", sorted(FAMILIES))
+def test_family_motion_fits_a_shorter_episode(name):
+    """`generate --frames 200` works for every family: the motion is cut, so its frames are the long episode's first
+    (random jerks aside, which are drawn within the episode's length)."""
+    from fluidmanip.scenes.config import initial_pose
+    from fluidmanip.scenes.motions import make_motion
+
+    compared = 0
+    for episode in range(4):
+        cfg = generate_config(name, 2, episode)
+        for obj in cfg.objects:
+            if obj.motion is not None:
+                cut = make_motion(obj.motion, initial_pose(obj), 200, cfg.dt)
+                if not obj.motion.get("noise"):
+                    np.testing.assert_array_equal(cut, make_motion(obj.motion, initial_pose(obj), cfg.frames, cfg.dt)[:200])
+                    compared += 1
+    assert compared > 0
+
+
+def test_scooping_builds_at_200_frames():
+    """The path of `fluidmanip generate --scene scooping --frames 200` (keys reach frame ~280): it builds, cut at 200."""
+    from fluidmanip.data.generate import episode_config
+
+    cfg = episode_config({"kind": "family", "name": "scooping"}, 2, 0, 0.006, 200)
+    assert max(k[0] for k in cfg.objects[-1].motion["keys"]) > 200
+    scene = build_scene(cfg, 0.006, 0.003)
+    assert scene.frames == 200
+    full = build_scene(generate_config("scooping", 2, 0), 0.006, 0.003)
+    np.testing.assert_array_equal(scene.poses, full.poses[:200])

@@ -57,3 +57,14 @@ def test_bad_motion_specs_give_clear_errors():
         make_motion({"type": "wobble"}, P.IDENTITY, 10, DT)
     with pytest.raises(ConfigError, match="unknown parameter"):
         make_motion({"type": "spin", "sped": 3}, P.IDENTITY, 10, DT)
+
+
+def test_keyframes_past_the_end_are_cut_not_rejected():
+    """A 200-frame episode of a scripted motion whose keys reach frame 262 is the first 200 frames of the full one."""
+    spec = {"type": "keyframes", "keys": [[40, [0, 0, 0.2], [0, 0.5, 0]], [262, [0.1, 0, 0.3], [0, 0, 0]]]}
+    long = make_motion(spec, P.make_pose([0.03, 0, 0.1]), 415, DT)
+    short = make_motion(spec, P.make_pose([0.03, 0, 0.1]), 200, DT)
+    np.testing.assert_array_equal(short, long[:200])
+    assert np.abs(short[-1] - short[-2]).max() > 1e-5  # still moving at the cut: the motion was not squeezed in
+    with pytest.raises(ConfigError, match="must be positive and increase"):
+        make_motion({"type": "keyframes", "keys": [[50, [0, 0, 0], [0, 0, 0]], [50, [0, 0, 1], [0, 0, 0]]]}, P.IDENTITY, 100, DT)
