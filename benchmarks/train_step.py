@@ -4,7 +4,11 @@ For each model size, runs ``--steps`` gradient steps of the training loop's own 
 an episode file and times each stage: data (window and noise), graph building, forward, backward
 and the optimizer. Writes JSON and prints a table. Usage::
 
-    python benchmarks/train_step.py data/rotation-train.h5 [--steps 20] [--sizes 4x48 10x128] [--device cpu]
+    python benchmarks/train_step.py data/rotation-train.h5 [--steps 20] [--sizes 4x48 10x128] [--device cpu] [--before]
+
+``--before`` also times, in the same run and on the same windows, the earlier code path of the edge
+MLPs' gathers (``x[idx]``, whose backward is an accumulating ``index_put``) beside today's
+(``index_select``), so the two are compared side by side on one machine.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import torch  # noqa: E402
 from fluidmanip.data.statistics import fit_normalizers  # noqa: E402
 from fluidmanip.data.windows import EpisodeSet  # noqa: E402
 from fluidmanip.graph.build import batch_graphs  # noqa: E402
+from fluidmanip.models import mlp as MLP  # noqa: E402
 from fluidmanip.models.registry import build_model  # noqa: E402
 from fluidmanip.simulator import gravity_tensor, make_graph, prepare_meshes  # noqa: E402
 from fluidmanip.training.config import TrainConfig  # noqa: E402
@@ -78,7 +83,7 @@ def run(cfg: TrainConfig, episodes: EpisodeSet, steps: int, device: torch.device
             nodes += g.num_liquid
             edges += sum(e[0].numel() for e in g.edges.values())
     total = sum(times.values())
-    return {"model": cfg.model, "latent": cfg.latent, "blocks": cfg.processor_steps, "batch": cfg.batch_size,
+    return {"model": cfg.model, "code": "before" if MLP.EdgeMLP.gather == "index" else "after", "latent": cfg.latent, "blocks": cfg.processor_steps, "batch": cfg.batch_size,
             "pushforward": cfg.pushforward, "invariant": cfg.invariant_features, "device": str(device),
             "windows_per_s": round(steps * cfg.batch_size / total, 3), "ms_per_step": round(1000 * total / steps, 1),
             "share": {k: round(v / total, 3) for k, v in times.items()},
@@ -94,6 +99,7 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--set", action="append", default=[], help="extra TrainConfig fields, KEY=VALUE (YAML value)")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    ap.add_argument("--before", action="store_true", help="also time the earlier gather code path (x[idx]) side by side")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/train_step.json"))
     args = ap.parse_args()
     import yaml
@@ -105,17 +111,20 @@ def main() -> None:
     for size in args.sizes:
         blocks, width = (int(v) for v in size.split("x"))
         cfg = TrainConfig(train=(str(args.data),), latent=width, processor_steps=blocks, batch_size=args.batch, **extra)
-        episodes = EpisodeSet([args.data], device, max_episodes=4)
-        rows.append(run(cfg, episodes, args.steps, device))
+        for gather in (("index", "select") if args.before else ("select",)):
+            MLP.EdgeMLP.gather = gather
+            episodes = EpisodeSet([args.data], device, max_episodes=4)
+            rows.append(run(cfg, episodes, args.steps, device))
+        MLP.EdgeMLP.gather = "select"
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "threads": args.threads,
               "data": str(args.data), "rows": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2))
     os.replace(tmp, args.out)
-    print(f"{'model':6s} {'size':>7s} {'batch':>5s} {'windows/s':>9s} {'ms/step':>8s}  " + " ".join(f"{k:>9s}" for k in STAGES))
+    print(f"{'model':6s} {'code':6s} {'size':>7s} {'batch':>5s} {'windows/s':>9s} {'ms/step':>8s}  " + " ".join(f"{k:>9s}" for k in STAGES))
     for r in rows:
-        print(f"{r['model']:6s} {r['blocks']:>3d}x{r['latent']:<3d} {r['batch']:5d} {r['windows_per_s']:9.2f} {r['ms_per_step']:8.0f}  "
+        print(f"{r['model']:6s} {r['code']:6s} {r['blocks']:>3d}x{r['latent']:<3d} {r['batch']:5d} {r['windows_per_s']:9.2f} {r['ms_per_step']:8.0f}  "
               + " ".join(f"{100 * r['share'][k]:8.0f}%" for k in STAGES))
 
 

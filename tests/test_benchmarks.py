@@ -21,10 +21,13 @@ def script(name, *args):
 
 def test_train_step_benchmark(tiny_dataset, tmp_path):
     out = tmp_path / "ts.json"
-    r = script("train_step.py", tiny_dataset, "--steps", "2", "--sizes", "1x8", "--out", out, "--set", "pushforward=1")
-    row = json.loads(out.read_text())["rows"][0]
-    assert row["windows_per_s"] > 0 and abs(sum(row["share"].values()) - 1.0) < 0.01
-    assert row["pushforward"] == 1 and "windows/s" in r.stdout
+    r = script("train_step.py", tiny_dataset, "--steps", "2", "--sizes", "1x8", "--out", out, "--set", "pushforward=1", "--before")
+    rows = json.loads(out.read_text())["rows"]
+    assert [row["code"] for row in rows] == ["before", "after"]
+    for row in rows:
+        assert row["windows_per_s"] > 0 and abs(sum(row["share"].values()) - 1.0) < 0.01
+        assert row["pushforward"] == 1
+    assert "windows/s" in r.stdout and "before" in r.stdout
 
 
 def test_recipe_ablation_script(tiny_dataset, tmp_path):

@@ -21,6 +21,25 @@ def test_split_first_layer_matches_concatenation(tiny_dataset):
     torch.testing.assert_close(a(g), b(g), atol=1e-5, rtol=1e-5)
 
 
+def test_gather_code_paths_agree_in_value_and_gradient(tiny_dataset, monkeypatch):
+    """``index_select`` gathers (today's) and ``x[idx]`` gathers (the benchmark's before row) are the same map."""
+    from fluidmanip.models import mlp
+
+    g = batch_graphs(graphs(tiny_dataset, GraphSettings(0.009, 0.0144)))
+    torch.manual_seed(0)
+    model = build_model("full", latent=16, steps=3)
+    results = []
+    for how in ("select", "index"):
+        monkeypatch.setattr(mlp.EdgeMLP, "gather", how)
+        model.zero_grad()
+        out = model(g)
+        out.square().sum().backward()
+        results.append((out.detach(), [p.grad.clone() for p in model.parameters()]))
+    torch.testing.assert_close(results[0][0], results[1][0])
+    for a, b in zip(results[0][1], results[1][1]):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
 def test_batch_predictions_equal_separate_predictions(tiny_dataset):
     s = GraphSettings(0.009, 0.0144)
     gs = graphs(tiny_dataset, s)
