@@ -35,18 +35,18 @@ OBJECTS = [E.ObjectInfo("floor", "slab", False, True), E.ObjectInfo("box", "box"
            E.ObjectInfo("paddle", "paddle", True, False)]
 
 
-def trajectory(frames: int, side: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(positions [T, side^3, 3] float32, poses [T, 3, 7])``."""
+def trajectory(frames: int, side: int, seed: int, drift: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions [T, side^3, 3] float32, poses [T, 3, 7])``: the block drifts at ``drift`` m/s along +x."""
     rng = np.random.default_rng(seed)
     g = np.arange(side) * SPACING
     block = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + [-0.15, -0.05, 0.02]
-    spread = rng.normal(0.0, 0.2, block.shape)  # m/s, a different velocity per particle
+    spread = rng.normal(0.0, 0.05, block.shape)  # m/s, a different velocity per particle
     t = np.arange(frames)[:, None, None] * DT
-    positions = block[None] + t * (np.array([1.2, 0.0, 0.0]) + spread)
+    positions = block[None] + t * (np.array([drift, 0.0, 0.0]) + spread)
     poses = np.zeros((frames, 3, 7))
     poses[..., 6] = 1.0
     poses[:, 1, :3] = [0.15, 0.1, 0.0]
-    poses[:, 2, 0] = -0.2 + 0.6 * t[:, 0, 0]
+    poses[:, 2, 0] = -0.2 + drift * t[:, 0, 0]
     return positions.astype(np.float32), poses
 
 
