@@ -92,6 +92,32 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from fluidmanip.viewer.serve import serve
+
+    serve(args.file, rollout=args.rollout, host=args.host, port=args.port, episode=args.episode, frame=args.frame,
+          layout=args.layout, screenshot=args.screenshot, size=args.size)
+    return 0
+
+
+def cmd_export(args) -> int:
+    from fluidmanip.interop.export import export
+
+    for path in export(args.file, args.format, args.out, episodes=args.episodes, stride=args.stride, frames=args.frames,
+                       predicted=args.predicted, split=args.split, radius=args.radius):
+        print(path)
+    return 0
+
+
+def cmd_import(args) -> int:
+    from fluidmanip.interop.importer import import_episodes
+
+    summary = import_episodes(args.sources, args.scene, args.out, pattern=args.pattern, dt=args.dt, scale=args.scale,
+                              up=args.up, spacing=args.spacing, frames=args.frames)
+    print(json.dumps(summary))
+    return 0
+
+
 def cmd_demo(args) -> int:
     from fluidmanip.demo import run_demo
 
@@ -292,6 +318,47 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", type=int, nargs="*", default=None, help="snapshot frames (default: 5 evenly spaced)")
     r.add_argument("--stride", type=int, default=2, help="video frame stride")
     r.set_defaults(func=cmd_render)
+
+    vw = sub.add_parser("view", help="interactive 3D viewer in the browser (ground truth, or truth and prediction)")
+    vw.add_argument("file", type=Path, help="an episode file, or a rollout file (truth and prediction)")
+    vw.add_argument("--rollout", type=Path, default=None, help="a rollout file of FILE's episodes: shows its predictions")
+    vw.add_argument("--port", type=int, default=8080)
+    vw.add_argument("--host", default="127.0.0.1", help="address to serve on (default: this machine only)")
+    vw.add_argument("--episode", type=int, default=0, help="episode position in the file shown first")
+    vw.add_argument("--frame", type=int, default=0, help="frame shown first")
+    vw.add_argument("--layout", choices=["side-by-side", "overlay"], default="side-by-side",
+                    help="with predictions: truth and prediction side by side or in one place")
+    vw.add_argument("--screenshot", type=Path, default=None,
+                    help="write a PNG of the page from headless Chromium and exit (needs chromium and playwright)")
+    vw.add_argument("--size", default="1280x800", help="--screenshot: window size WIDTHxHEIGHT in pixels")
+    vw.set_defaults(func=cmd_view)
+
+    ex = sub.add_parser("export", help="write episodes as VTK, PLY, npz or a LagrangeBench / GNS dataset")
+    ex.add_argument("file", type=Path, help="an episode or rollout file")
+    ex.add_argument("--format", required=True, choices=["vtk", "ply", "npz", "lagrangebench"])
+    ex.add_argument("--out", required=True, type=Path, help="output folder")
+    ex.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
+    ex.add_argument("--stride", type=int, default=1, help="write every STRIDE-th frame")
+    ex.add_argument("--frames", type=int, default=None, help="only the first FRAMES frames")
+    ex.add_argument("--predicted", action="store_true", help="rollout files: export the predictions, not the truth")
+    ex.add_argument("--split", default="train", choices=["train", "valid", "test"], help="lagrangebench: the split written")
+    ex.add_argument("--radius", type=float, default=None,
+                    help="lagrangebench: default_connectivity_radius in metres (default 1.8 spacings)")
+    ex.set_defaults(func=cmd_export)
+
+    im = sub.add_parser("import", help="another solver's per-frame particle files (PLY / VTK) into an episode file")
+    im.add_argument("sources", type=Path, nargs="+", help="folders of per-frame files, one episode each "
+                    "(a SPlisHSPlasH output folder works: its vtk/ subfolder is read)")
+    im.add_argument("--scene", required=True, type=Path, help="scene YAML with the objects, their meshes and motions")
+    im.add_argument("--out", required=True, type=Path)
+    im.add_argument("--pattern", default=None, help="glob picking one series of files, e.g. 'ParticleData_Fluid_*.vtk'")
+    im.add_argument("--dt", type=float, default=None, help="seconds between the files' frames (default: the scene's dt)")
+    im.add_argument("--scale", type=float, default=1.0, help="multiply positions into metres (0.001 for millimetres)")
+    im.add_argument("--up", choices=["z", "y"], default="z", help="the solver's up axis (SPlisHSPlasH: y)")
+    im.add_argument("--spacing", type=float, default=None,
+                    help="particle spacing in metres (default: median nearest-neighbour distance of frame 0)")
+    im.add_argument("--frames", type=int, default=None, help="import only the first FRAMES frames")
+    im.set_defaults(func=cmd_import)
 
     t = sub.add_parser("train", help="train a learned simulator (one process, or several through torchrun)")
     t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/config.py)")

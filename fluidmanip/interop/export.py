@@ -57,5 +57,4 @@ def export(path: str | Path, fmt: str, out: str | Path, episodes: list[int] | No
             return [npz.export_file(tf, names, frames_of, out / f"{tf.path.stem}.npz", predicted_only=predicted)]
         if out.exists() and not out.is_dir():
             raise FluidmanipError(f"{out} exists and is not a folder; choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
         return lagrangebench.export_split(tf, names, frames_of, out, split=split, radius=radius, predicted=predicted)
