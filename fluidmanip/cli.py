@@ -161,15 +161,17 @@ def cmd_rollout(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from fluidmanip.evaluation.evaluate import evaluate_file, markdown, write_report
+    from fluidmanip.evaluation.evaluate import evaluate_file, markdown, reference_results, write_report
 
     if args.suite:
         return _evaluate_suite(args)
     if args.rollouts is None:
         raise FluidmanipError("give a rollout file, or --suite with --models and --checkpoints")
     result = evaluate_file(args.rollouts, leaks=not args.no_leaks)
-    paths = write_report(result, args.out or Path(args.rollouts).parent, Path(args.rollouts).stem)
-    print(markdown(result))
+    out = args.out or Path(args.rollouts).parent
+    references = reference_results(args.rollouts, out, device=args.device) if result["kind"] == "learned" else {}
+    paths = write_report(result, out, Path(args.rollouts).stem, references)
+    print(markdown(result, references))
     for p in paths:
         print(p)
     return 0

@@ -1,8 +1,11 @@
 """`fluidmanip demo`: a held-out pour, simulated by the ground truth and by the shipped learned model.
 
 Writes to the output folder: ``pour.h5`` (ground truth), ``rollout.h5`` (both trajectories),
-``demo.mp4`` (ground truth | learned, side by side), ``demo.png`` (snapshots), and the evaluation
-report ``demo.json`` / ``demo.md`` / ``demo.png``-style curve ``demo-chamfer.png``.
+``demo.mp4`` (ground truth | learned, side by side), ``demo.png`` (snapshots), the references' rollouts
+(``<name>-rollout.h5``: the trivial predictors and the chaos floor, :mod:`fluidmanip.trivial.registry`), and
+the evaluation report ``demo.json`` / ``demo.md`` / ``demo.png``-style curve ``demo-chamfer.png``. It prints
+the learned Chamfer distance beside the best trivial predictor's and the chaos floor's, and says so when the
+model loses to a trivial predictor.
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     from fluidmanip.data.episodes import EpisodeFile
     from fluidmanip.data.generate import generate
     from fluidmanip.errors import DataError
-    from fluidmanip.evaluation.evaluate import evaluate_file, write_report
+    from fluidmanip.evaluation import comparison as C
+    from fluidmanip.evaluation.evaluate import evaluate_file, reference_results, write_report
     from fluidmanip.rollout import rollout_file
     from fluidmanip.checkpoint import simulator_from_checkpoint
     from fluidmanip.viz.episode import episode_objects, snapshot_frames
@@ -47,8 +51,9 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     if not checkpoint.is_file():
         raise DataError(f"the demo model {checkpoint} is missing; reinstall fluidmanip or pass --checkpoint")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("pour.h5", "rollout.h5"):  # a previous demo may have used other settings
-        (out / stale).unlink(missing_ok=True)
+    for stale in ("pour.h5", "*rollout.h5"):  # a previous demo may have used other settings
+        for p in out.glob(stale):
+            p.unlink()
     scene_file = out / "pour.yaml"
     scene_file.write_text(yaml.safe_dump(to_dict(held_out_pour(seed, frames)), sort_keys=False))
     t0 = time.perf_counter()
@@ -58,7 +63,8 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     rollout_file(sim, out / "pour.h5", out / "rollout.h5", checkpoint=str(checkpoint), model_name=ckpt["variant"])
     t2 = time.perf_counter()
     result = evaluate_file(out / "rollout.h5")
-    write_report(result, out, "demo")
+    references = reference_results(out / "rollout.h5", out)
+    write_report(result, out, "demo", references)
     (out / "demo.png").rename(out / "demo-chamfer.png")
     with EpisodeFile(out / "pour.h5") as ef:
         ep = ef.load(0)
@@ -73,14 +79,24 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
         render_video(out / "demo.mp4", panels, objects, stride=2, fps=30)
     t3 = time.perf_counter()
     row = result["episodes"][0]
+    chamfer = {name: r["chamfer_mm_mean"] for name, r in references.items()}
+    kinds = {name: C.PredictorKind(r["kind"]) for name, r in references.items()}
+    trivial = C.best(chamfer, kinds, C.TRIVIAL)
+    floor = C.best(chamfer, kinds, C.FLOOR)
     report = {
         "particles": row["particles"],
         "frames": row["frames"],
         "chamfer_mm": round(row["chamfer_mm"], 3),
+        "best_trivial": {"name": trivial[0], "chamfer_mm": round(trivial[1], 3)},
+        "chaos_floor_mm": round(floor[1], 3),
+        "references_mm": {name: round(v, 3) for name, v in chamfer.items()},
         "learned_ms_per_step": round(row["ms_per_step"], 1),
         "ground_truth_ms_per_frame": round(gt["ms_per_frame"], 1),
         "seconds": {"ground_truth": round(t1 - t0, 1), "rollout": round(t2 - t1, 1), "render": round(t3 - t2, 1)},
         "out": str(out),
     }
+    verdict = "beats" if row["chamfer_mm"] < trivial[1] else "LOSES TO"
+    print(f"Chamfer distance: learned {row['chamfer_mm']:.1f} mm | best trivial predictor ({trivial[0]}) {trivial[1]:.1f} mm | "
+          f"chaos floor {floor[1]:.1f} mm: the learned model {verdict} the best trivial predictor")
     print(json.dumps(report, indent=2))
     return report

@@ -5,13 +5,19 @@ and then feeds the model its own predictions, with the objects' recorded poses a
 
 Rollout files share the episode schema (:mod:`fluidmanip.data.episodes`) with
 ``format = "fluidmanip.rollouts"``; each episode group also holds ``predicted`` ``[T, N, 3]``
-float32 and the attributes ``model``, ``checkpoint`` and ``ms_per_step``.
+float32 and the attributes ``model``, ``checkpoint``, ``ms_per_step``, ``teacher_forced`` and ``kind``
+(a :class:`PredictorKind` value; files without it hold learned rollouts). ``positions`` is the reference
+the prediction is scored against: the recorded ground truth, except in chaos-floor files
+(:mod:`fluidmanip.trivial.chaos`), where it is the ground truth rerun from the recorded frame 0.
+
+Any :class:`fluidmanip.state.EpisodeSimulator` rolls out here: the learned simulator and the trivial
+predictors (:mod:`fluidmanip.trivial.predictors`) get the same copied frames and the same controls.
 """
 
 from __future__ import annotations
 
-import os
 import time
+from enum import Enum
 from pathlib import Path
 
 import h5py
@@ -19,10 +25,25 @@ import numpy as np
 import torch
 
 from fluidmanip.data import episodes as E
+from fluidmanip.files import atomic_path
 from fluidmanip.graph.build import HISTORY
-from fluidmanip.simulator import LearnedSimulator
+from fluidmanip.state import EpisodeSimulator
 
 ROLLOUT_FORMAT = "fluidmanip.rollouts"
+
+
+class PredictorKind(str, Enum):
+    """What made a rollout's predictions, and so how its numbers are read."""
+
+    LEARNED = "learned"  # a trained network
+    TRIVIAL = "trivial"  # a predictor with nothing learned: every learned model must beat it
+    FLOOR = "floor"  # the ground truth against itself (chaos floor): no model can be expected to get below it
+
+
+def predictor_kind(attrs) -> PredictorKind:
+    """The kind recorded in a rollout episode's attributes (learned when absent, as in older files)."""
+    value = attrs.get("kind", PredictorKind.LEARNED.value)
+    return PredictorKind(value.decode() if isinstance(value, bytes) else str(value))
 
 
 def simulate_scene(sim, scene, frames: int | None = None) -> np.ndarray:
@@ -39,11 +60,11 @@ def simulate_scene(sim, scene, frames: int | None = None) -> np.ndarray:
 
 
 @torch.no_grad()
-def rollout(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
+def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
             progress: bool = False) -> tuple[np.ndarray, float]:
     """Predicted positions ``[T, N, 3]`` (the first H + 1 frames copied from ``positions``) and ms per step.
 
-    ``sim`` must already hold the episode's meshes (:meth:`LearnedSimulator.set_meshes`).
+    ``sim`` must already hold the episode's meshes (``sim.set_meshes``).
     """
     frames = min(frames or len(positions), len(positions))
     hist = torch.as_tensor(positions[:HISTORY + 1], dtype=torch.float32, device=sim.device)
@@ -65,7 +86,7 @@ def rollout(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, fra
     return out, ms
 
 
-def one_step(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None) -> np.ndarray:
+def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None) -> np.ndarray:
     """Teacher-forced predictions ``[T, N, 3]``: frame t is one learned step from the true frames t-H-1 .. t-1
     (the first H + 1 frames copied). What a single step does to a true state, free of rollout drift.
 
@@ -82,17 +103,15 @@ def one_step(sim: LearnedSimulator, positions: np.ndarray, poses: np.ndarray, fr
     return out
 
 
-def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
+def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
                  episodes: list[int] | None = None, frames: int | None = None, progress: bool = True,
-                 teacher_forced: bool = False) -> Path:
+                 teacher_forced: bool = False, kind: PredictorKind = PredictorKind.LEARNED) -> Path:
     """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically.
 
     ``teacher_forced``: write one-step predictions from the true states (:func:`one_step`) instead of a rollout.
+    ``kind``: what ``sim`` is (stored with every episode).
     """
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
-    try:
+    with atomic_path(out) as tmp:
         with E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
             meta = ef.meta
             E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
@@ -121,11 +140,8 @@ def rollout_file(sim: LearnedSimulator, data: str | Path, out: str | Path, check
                 g.attrs["checkpoint"] = checkpoint
                 g.attrs["ms_per_step"] = ms
                 g.attrs["teacher_forced"] = teacher_forced
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return out
+                g.attrs["kind"] = PredictorKind(kind).value
+    return Path(out)
 
 
 def open_rollouts(path: str | Path) -> h5py.File:

@@ -1,7 +1,8 @@
-"""The simulator contract shared by the ground truth and the learned simulator.
+"""The simulator contract shared by the ground truth, the learned simulator and the trivial predictors.
 
-Both offer ``init(scene) -> State`` and ``step(state, controls) -> State``; rollout, metrics,
-visualisation and control are written once against it.
+All offer ``init(scene) -> State`` and ``step(state, controls) -> State``; rollout, metrics,
+visualisation and control are written once against it. Rolling out on recorded episodes
+(:mod:`fluidmanip.rollout`) asks for :class:`EpisodeSimulator`, which also starts from recorded history.
 """
 
 from __future__ import annotations
@@ -42,3 +43,20 @@ class Simulator(Protocol):
 
     def step(self, state: State, controls: np.ndarray) -> State:
         """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
+
+
+class EpisodeSimulator(Simulator, Protocol):
+    """A simulator that continues a recorded episode: the learned models and the trivial predictors.
+
+    ``device`` and ``dtype`` are the torch device and dtype of its tensors; ``State.positions`` are torch tensors.
+    """
+
+    device: Any
+    dtype: Any
+
+    def set_meshes(self, meshes: list, kinematic: list, planes: list | None = None) -> None:
+        """Use these objects from now on: ``(vertices [V, 3], faces [F, 3])`` per object, body frame."""
+
+    def init_from(self, positions: Any, poses: Any, frame: int = 0) -> State:
+        """The state at ``frame`` from recorded history: positions ``[H + 1, N, 3]`` (frames t-H .. t) and
+        poses ``[H, Q, 7]`` (frames t-H+1 .. t)."""

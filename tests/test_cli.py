@@ -71,6 +71,11 @@ def test_demo_with_the_shipped_model(tmp_path):
     r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "16", "--no-video")
     report = json.loads(r.stdout[r.stdout.index("{"):])
     assert report["particles"] > 500 and report["chamfer_mm"] >= 0
+    # The learned number beside the best trivial predictor's and the chaos floor's, printed and in the report.
+    assert set(report["references_mm"]) == {"static", "carried", "ballistic", "chaos_floor"}
+    assert report["best_trivial"]["chamfer_mm"] == min(v for k, v in report["references_mm"].items() if k != "chaos_floor")
+    assert report["chaos_floor_mm"] == report["references_mm"]["chaos_floor"]
+    assert "best trivial predictor" in r.stdout and "chaos floor" in r.stdout
     assert (tmp_path / "demo-out" / "demo.png").exists() and (tmp_path / "demo-out" / "demo-chamfer.png").exists()
 
 

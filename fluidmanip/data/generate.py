@@ -63,6 +63,17 @@ def episode_config(source: dict, seed: int, index: int, spacing: float, frames: 
     return cfg
 
 
+def episode_params(params: PBFParams, cfg, particles: int) -> PBFParams:
+    """The solver settings one episode runs with: the file's ``params`` for its particle count, with the
+    scene's own viscosity and wall friction where ``cfg`` (a SceneConfig) sets them."""
+    run = params.for_particle_count(particles)
+    if cfg.viscosity is not None:
+        run = dataclasses.replace(run, xsph=cfg.viscosity)
+    if cfg.wall_friction is not None:
+        run = dataclasses.replace(run, friction=cfg.wall_friction)
+    return run
+
+
 def file_meta(source: dict, seed: int, params: PBFParams, frames: int | None) -> dict:
     return {
         "scene": source["name"],
@@ -84,11 +95,7 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
     params = from_dict(PBFParams, params_dict)
     cfg = episode_config(source, seed, index, params.spacing, frames)
     scene = build_scene(cfg, params.spacing, params.rest_separation)
-    run_params = params.for_particle_count(len(scene.particles))
-    if cfg.viscosity is not None:
-        run_params = dataclasses.replace(run_params, xsph=cfg.viscosity)
-    if cfg.wall_friction is not None:
-        run_params = dataclasses.replace(run_params, friction=cfg.wall_friction)
+    run_params = episode_params(params, cfg, len(scene.particles))
     solver = PBFSolver(run_params, device)
     t0 = time.perf_counter()
     state = solver.init(scene)

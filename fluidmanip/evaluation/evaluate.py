@@ -7,20 +7,27 @@ of particles per step whose path relative to an object crosses its surface (tunn
 prediction and for the ground truth; the largest gaps of the poured fraction (liquid outside the
 jug) and of the density (mean neighbour count) to the ground truth over frames. Distances are
 reported in millimetres.
+
+Every rollout file records what made it (``kind``: learned, trivial or floor, :class:`fluidmanip.rollout.PredictorKind`),
+and so does every result. :func:`reference_results` scores the references (:mod:`fluidmanip.trivial.registry`) on
+the episodes and frames of a learned rollout file, so a single file's report shows them beside the model.
 """
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from fluidmanip.data.episodes import EpisodeFile
+from fluidmanip.errors import DataError
+from fluidmanip.evaluation import comparison as C
 from fluidmanip.evaluation.metrics import (chamfer_curve, crossed_between, crossed_walls, inside_solids, neighbour_density,
                                            position_mse, poured_fraction)
+from fluidmanip.files import write_json, write_text
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
+from fluidmanip.rollout import open_rollouts, predictor_kind
 
 
 def _str(x) -> str:
@@ -62,8 +69,6 @@ def _physics(f, g, true: np.ndarray, pred: np.ndarray, poses: np.ndarray) -> dic
 
 def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     """Metrics of every episode of a rollout file, and their mean and std."""
-    from fluidmanip.rollout import open_rollouts
-
     rows = []
     with open_rollouts(path) as f:
         for name in sorted(f["episodes"]):
@@ -74,6 +79,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
                 "episode": name,
                 "scene": _str(g.attrs.get("scene", "")),
                 "model": _str(g.attrs.get("model", "")),
+                "kind": predictor_kind(g.attrs).value,
                 "particles": int(true.shape[1]),
                 "frames": int(true.shape[0]),
                 "chamfer_mm": float(np.mean(curve[HISTORY + 1:]) * 1e3) if len(curve) > HISTORY + 1 else float("nan"),
@@ -113,6 +119,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     scores = np.array([r["chamfer_mm"] for r in rows])
     return {
         "file": str(path),
+        "kind": rows[0]["kind"] if rows else C.LEARNED.value,
         "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
         "chamfer_mm_mean": float(np.nanmean(scores)),
         "chamfer_mm_std": float(np.nanstd(scores)),
@@ -121,7 +128,29 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     }
 
 
-def markdown(result: dict) -> str:
+def reference_results(path: str | Path, out_dir: str | Path, leaks: bool = False, device: str = "cpu") -> dict[str, dict]:
+    """Results of every reference on the episodes and frames of the rollout file ``path``, by name.
+
+    Their rollout files (``out_dir/<name>-<stem>.h5``, kept when present) start from the file's source episodes
+    (its ``source`` attribute), so they see the same copied frames and controls as the model.
+    """
+    from fluidmanip.trivial.registry import reference_rollouts  # the registry imports the ground truth: only here
+
+    with open_rollouts(path) as f:
+        source = Path(_str(f.attrs.get("source", "")))
+        names = sorted(f["episodes"])
+        frames = min(int(f["episodes"][n]["predicted"].shape[0]) for n in names)
+    if not source.is_file():
+        raise DataError(f"the episodes {path} was rolled out on ({source}) are missing: the references need them")
+    with EpisodeFile(source) as ef:
+        index = [ef.names.index(n) for n in names if n in ef.names]
+    files = reference_rollouts(source, out_dir, Path(path).stem, frames=frames, episodes=index, device=device)
+    return {name: evaluate_file(p, leaks=leaks) for name, p in files.items()}
+
+
+def markdown(result: dict, references: dict[str, dict] | None = None) -> str:
+    """Per-episode table of ``result``; with ``references``, their mean rows below it and, in words, whether
+    the model loses to a trivial predictor."""
     nan = float("nan")
     lines = ["| episode | scene | N | Chamfer (mm) | RMSE (mm) | leaks pred | leaks GT | crossings/step pred | crossings/step GT | ms/step |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -132,25 +161,34 @@ def markdown(result: dict) -> str:
                      f"{r['ms_per_step']:.1f} |")
     lines.append(f"| **mean ± std** | | | **{result['chamfer_mm_mean']:.2f} ± {result['chamfer_mm_std']:.2f}** | | | | | | "
                  f"{result['ms_per_step_mean']:.1f} |")
+    if references:
+        label = (result["episodes"][0]["model"] if result["episodes"] else "") or "model"
+        for name, r in references.items():
+            lines.append(f"| {name} ({r['kind']}) | | | {r['chamfer_mm_mean']:.2f} ± {r['chamfer_mm_std']:.2f} | | | | | | |")
+        values = {label: result["chamfer_mm_mean"], **{n: r["chamfer_mm_mean"] for n, r in references.items()}}
+        kinds = {label: C.PredictorKind(result.get("kind", "learned")), **{n: C.PredictorKind(r["kind"]) for n, r in references.items()}}
+        lines += ["", *C.verdict_lines({"mean over episodes": values}, kinds, "Chamfer distance", "{:.2f}")]
     return "\n".join(lines) + "\n"
 
 
-def write_report(result: dict, out_dir: str | Path, stem: str = "evaluation") -> list[Path]:
-    """``stem.json``, ``stem.md`` and ``stem.png`` (step-wise Chamfer, median and MAD band) in ``out_dir``."""
-    from fluidmanip.viz.render import plot_curves
+def write_report(result: dict, out_dir: str | Path, stem: str = "evaluation", references: dict[str, dict] | None = None) -> list[Path]:
+    """``stem.json``, ``stem.md`` and ``stem.png`` (step-wise Chamfer, median and MAD band) in ``out_dir``; with
+    ``references`` (:func:`reference_results`), their results go into the JSON (``references``), the table and
+    the figure (mean curves) too."""
+    from fluidmanip.viz.render import plot_curves  # matplotlib and the renderer: only when a report is drawn
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.md", out_dir / f"{stem}.png"]
-    for p, text in ((paths[0], json.dumps(result, indent=1)), (paths[1], markdown(result))):
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, p)
+    write_json(paths[0], {**result, "references": references} if references else result)
+    write_text(paths[1], markdown(result, references))
     length = min(len(r["chamfer_curve_mm"]) for r in result["episodes"])
     curves = np.array([r["chamfer_curve_mm"][:length] for r in result["episodes"]])
     med = np.median(curves, 0)
     mad = np.median(np.abs(curves - med), 0)
     label = result["episodes"][0]["model"] or "model"
-    plot_curves(paths[2], {label: curves.mean(0)}, {label: (np.maximum(med - mad, 0), med + mad)}, xlabel="frame",
+    lines = {label: curves.mean(0)}
+    for name, r in (references or {}).items():
+        lines[name] = np.mean([e["chamfer_curve_mm"][:length] for e in r["episodes"]], 0)
+    plot_curves(paths[2], lines, {label: (np.maximum(med - mad, 0), med + mad)}, xlabel="frame",
                 ylabel="Chamfer distance (mm)", title="step-wise Chamfer (mean; band: median ± MAD)")
     return paths

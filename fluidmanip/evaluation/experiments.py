@@ -10,12 +10,15 @@
   fraction whose step enters or jumps a wall. The one-step measure isolates the jump over particles
   by a fast wall from a rollout's slow drift into walls (an under-trained model sinks at any speed).
 
-Both write JSON and a PNG; every stage reads and writes files (episodes, rollouts).
+Both write JSON and a PNG; every stage reads and writes files (episodes, rollouts). Every experiment
+rolls the references out beside the models (:mod:`fluidmanip.trivial.registry`): the trivial predictors
+everywhere, and the chaos floor where the measure is a distance to the ground truth (cement mixer, two
+jugs; in the tunnelling counts the ground-truth row is the floor: it never crosses a wall). Their rows carry
+``kind`` (trivial or floor), the models' ``learned``.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,7 +26,12 @@ import numpy as np
 import yaml
 
 from fluidmanip.config import to_dict
+from fluidmanip.files import write_json
 from fluidmanip.geometry import pose as P
+from fluidmanip.rollout import PredictorKind
+from fluidmanip.trivial.registry import REFERENCES, check_model_names, reference_rollouts
+
+TRIVIAL_ONLY = [n for n, r in REFERENCES.items() if r.kind is PredictorKind.TRIVIAL]
 
 
 def _s(x) -> str:
@@ -50,6 +58,7 @@ def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, pro
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
     from fluidmanip.rollout import rollout_file
 
+    check_model_names(checkpoints)
     paths = {}
     for name, ckpt in checkpoints.items():
         over = {}
@@ -77,8 +86,12 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
     data = out / "cement_mixer.h5"
     _own_data("cement_mixer", episodes, seed, data, frames=frames)
     rolls = _rollouts(checkpoints, data, out, "cement", projected)
+    refs = reference_rollouts(data, out, "cement", frames=frames, keep=False)
+    kinds = {**{k: PredictorKind.LEARNED for k in rolls}, **{k: REFERENCES[k].kind for k in refs}}
     curves: dict[str, list] = {}
-    for label, path in {"ground truth": None, **rolls}.items():
+    # Each rollout's own reference curve: the recording, except for the chaos floor (its at-rest rerun).
+    own: dict[str, list] = {}
+    for label, path in {"ground truth": None, **rolls, **refs}.items():
         with h5py.File(path or data, "r") as f:
             for name in sorted(f["episodes"]):
                 g = f["episodes"][name]
@@ -89,13 +102,15 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
                 center = P.apply(poses, np.broadcast_to(0.5 * (v.min(0) + v.max(0)), (len(poses), 3)))
                 axes = P.quat_rotate(poses[:, 3:], np.broadcast_to([0.0, 0.0, 1.0], (len(poses), 3)))
                 curves.setdefault(label, []).append(angular_velocity_curve(pos, center, axes, dt=1.0 / 60.0))
+                own.setdefault(label, []).append(angular_velocity_curve(g["positions"][()], center, axes, dt=1.0 / 60.0))
                 # The drum's own rate, for reference (same measure applied to its vertices).
                 if label == "ground truth":
                     verts = np.stack([P.apply(p, v) for p in poses])
                     curves.setdefault("drum", []).append(angular_velocity_curve(verts, center, axes, dt=1.0 / 60.0))
+                    own.setdefault("drum", []).append(own["ground truth"][-1])
     mean = {k: np.mean(np.stack(c), 0) for k, c in curves.items()}
     spins = [float(c[-1]) for c in curves["drum"]]  # each episode's drum rate once spun up
-    shown = {f"{k}, drum {w:+.1f} rad/s": c[i] for k, c in curves.items() for i, w in enumerate(spins)}
+    shown = {f"{k}, drum {w:+.1f} rad/s": c[i] for k, c in curves.items() for i, w in enumerate(spins) if k != "chaos_floor"}
     plot_curves(out / "cement_mixer_angular_velocity.png", shown, xlabel="frame",
                 ylabel="angular velocity about the drum axis (rad/s)", title="cement mixer: liquid rotation per episode")
     after = slice(60, None) if len(mean["drum"]) > 60 else slice(None)  # past the 60-frame spin-up ramp
@@ -103,10 +118,12 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
     for k, v in mean.items():
         per_ep = [float(np.mean(c[after])) for c in curves[k]]
         # RMS gap to the ground-truth curve of the same episode after the spin-up, averaged over episodes.
-        gap = [float(np.sqrt(np.mean((c[after] - g[after]) ** 2))) for c, g in zip(curves[k], curves["ground truth"])]
+        gap = [float(np.sqrt(np.mean((c[after] - g[after]) ** 2))) for c, g in zip(curves[k], own[k])]
         result[k] = {"mean_rad_s": float(np.mean(v[after])), "episodes_rad_s": per_ep, "drum_rad_s": spins,
                      "rms_gap_to_ground_truth_rad_s": float(np.mean(gap)), "curve": v.tolist()}
-    (out / "cement_mixer.json").write_text(json.dumps(result, indent=1))
+        if k in kinds:
+            result[k]["kind"] = kinds[k].value
+    write_json(out / "cement_mixer.json", result)
     return result
 
 
@@ -134,6 +151,7 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
 
     out.mkdir(parents=True, exist_ok=True)
     table: dict[str, dict[float, dict]] = {}
+    kinds: dict[str, str] = {}
     for speed in speeds:
         # The training pour (rotation family, pouring into the cup) with every tilt rate scaled by `speed`.
         scene_dir = out / f"speed{speed:g}"
@@ -153,16 +171,26 @@ def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8
             for projected in (False, True):
                 for measures, forced in ((TUNNELLING_MEASURES, False), (ONE_STEP_MEASURES, True)):
                     tag = f"ep{i}-onestep" if forced else f"ep{i}"
-                    for label, path in _rollouts(checkpoints, data, scene_dir, tag, projected, frames, forced).items():
+                    paths = _rollouts(checkpoints, data, scene_dir, tag, projected, frames, forced)
+                    if not projected:  # the references have no projection to switch: once per episode and measure
+                        paths.update(reference_rollouts(data, scene_dir, tag, frames=frames, teacher_forced=forced,
+                                                        names=TRIVIAL_ONLY, keep=False))
+                    for label, path in paths.items():
                         r = evaluate_file(path)["episodes"][0]
                         for who, key in ((label, "predicted"), ("ground truth", "ground_truth")):
                             cell = table.setdefault(who, {}).setdefault(speed, {})
-                            if who == "ground truth" and (projected or label != list(checkpoints)[0]):
+                            if who == "ground truth" and (projected or label != next(iter(paths))):
                                 continue
                             for k, field in measures.items():
                                 cell.setdefault(k, []).append(r[f"{field}_{key}"])
+                            if who != "ground truth":
+                                kinds[who] = r["kind"]
     summary = {who: {str(s): {k: float(np.mean(v)) for k, v in cell.items()} for s, cell in rows.items()} for who, rows in table.items()}
-    (out / "tunnelling.json").write_text(json.dumps(summary, indent=1))
+    for who, rows in summary.items():
+        for cell in rows.values():
+            if who in kinds:
+                cell["kind"] = kinds[who]
+    write_json(out / "tunnelling.json", summary)
     speeds_arr = np.array(speeds, dtype=float)
     plot_curves(out / "tunnelling_crossings.png",
                 {who: np.array([summary[who][str(s)]["crossings"] for s in speeds]) for who in summary},
@@ -182,7 +210,8 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
     The two-jug episode ``(seed, episode)`` and one scene per jug (the same objects and motions, only
     that jug's liquid) are simulated in the ground truth and rolled out with ``checkpoint``. Writes a
     snapshot grid (rows: together / jug A alone / jug B alone, ground truth and learned), a video of
-    the joint scene and a JSON with each rollout's Chamfer distance.
+    the joint scene and a JSON with each rollout's Chamfer distance, the references' beside it
+    (``references``: name -> ``{chamfer_mm, kind}``).
     """
     import h5py
 
@@ -206,7 +235,9 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
         _own_data(str(out / f"{stem}.yaml"), 1, seed, data)
         roll = _rollouts({"learned": Path(checkpoint)}, data, out, stem)["learned"]
         r = evaluate_file(roll)["episodes"][0]
-        result[label] = {"chamfer_mm": r["chamfer_mm"], "particles": r.get("particles")}
+        refs = {name: evaluate_file(p, leaks=False)["episodes"][0] for name, p in reference_rollouts(data, out, stem, keep=False).items()}
+        result[label] = {"chamfer_mm": r["chamfer_mm"], "particles": r.get("particles"), "kind": r["kind"],
+                         "references": {name: {"chamfer_mm": e["chamfer_mm"], "kind": e["kind"]} for name, e in refs.items()}}
         with h5py.File(roll, "r") as f:
             g = f["episodes"][sorted(f["episodes"])[0]]
             rows.append((f"ground truth: {label}", g["positions"][()]))
@@ -218,5 +249,5 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
     t = len(rows[0][1])
     render_snapshots(out / "two_jugs_solo.png", rows, objects, sorted({int(x) for x in np.linspace(5, t - 1, 5)}))
     render_video(out / "two_jugs.mp4", rows[:2], objects, stride=2, progress=False, panel_size=(480, 360))
-    (out / "two_jugs.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "two_jugs.json", result)
     return result

@@ -9,42 +9,83 @@ under ``ROOT`` and writes ``ROOT/README.md`` plus ``ROOT/mpc_pours.png``; it run
     ROOT/tunnelling/tunnelling.json    fluidmanip experiment tunnelling ... --out ROOT/tunnelling
     ROOT/pour/*/report.json            fluidmanip control pour --target T ... --out ROOT/pour/target-T
 
-A missing part is listed as missing rather than failing the page.
+A missing part is listed as missing rather than failing the page. Rows of the references (trivial
+predictors, chaos floor; their ``kind`` in the result files) stand beside the learned rows, and a learned
+value that loses to a trivial one is named in words under its table (:mod:`fluidmanip.evaluation.comparison`).
+Hand-written notes the page keeps: ``ROOT/PROVENANCE.md`` (under the title) and ``ROOT/<part>/PROVENANCE.md``
+(under that part's heading) say what the numbers were measured with; ``ROOT/NOTES.md`` is the discussion.
 """
 
 from __future__ import annotations
 
 import fnmatch
 import json
-import os
 from pathlib import Path
 
 import numpy as np
+
+from fluidmanip.evaluation import comparison as C
+from fluidmanip.files import atomic_path, write_text
+
+NAN = float("nan")
 
 
 def _read(path: Path):
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+def _provenance(folder: Path) -> list[str]:
+    """``folder/PROVENANCE.md`` as a block quote (what the numbers below were measured with), or nothing."""
+    p = folder / "PROVENANCE.md"
+    if not p.is_file():
+        return []
+    return ["> " + line if line else ">" for line in p.read_text().strip().splitlines()] + [""]
+
+
+def _by_kind(names, kinds: dict) -> list[str]:
+    order = [C.LEARNED, C.TRIVIAL, C.FLOOR]
+    return sorted(names, key=lambda n: order.index(kinds[n]) if kinds.get(n) in order else -1)
+
+
+def _label(name: str, kind) -> str:
+    return name if kind in (C.LEARNED, None) else f"{name} ({kind.value})"
+
+
 def _novel(root: Path) -> list[str]:
     res = _read(root / "novel" / "results.json")
     if res is None:
         return ["(missing: run `fluidmanip evaluate --suite novel`)"]
-    lines = ["| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | ms/step | episodes |",
+    kinds = {m: C.kind_of(next(iter(sets.values()), {}), m) for m, sets in res.items()}
+    lines = [*_provenance(root / "novel"),
+             "| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | ms/step | episodes |",
              "|---|---|---|---|---|---|---|"]
-    for model, sets in res.items():
-        for name, r in sets.items():
-            lines.append(f"| {name} | {model} | {r.get('particles', '')} | {r['chamfer_mm_mean']:.1f} ± {r['chamfer_mm_std']:.1f} | "
-                         f"{r.get('leak_fraction_predicted', float('nan')):.3f} | {r.get('ms_per_step', float('nan')):.0f} | "
+    tasks = list(dict.fromkeys(name for sets in res.values() for name in sets))
+    for name in tasks:
+        for model in _by_kind([m for m in res if name in res[m]], kinds):
+            r = res[model][name]
+            lines.append(f"| {name} | {_label(model, kinds[model])} | {r.get('particles', '')} | {r['chamfer_mm_mean']:.1f} ± "
+                         f"{r['chamfer_mm_std']:.1f} | {r.get('leak_fraction_predicted', NAN):.3f} | {r.get('ms_per_step', NAN):.0f} | "
                          f"{r.get('episodes', '')} |")
+    table = {name: {m: res[m][name]["chamfer_mm_mean"] for m in res if name in res[m]} for name in tasks}
+    words = C.verdict_lines(table, kinds, "Chamfer distance, mm")
+    lines += ["", *words] if words else ["", "(no trivial rows: rerun the suite command to add them)"]
     videos = sorted(p.name for p in (root / "novel").glob("video_*.mp4"))
     lines += ["", "Snapshots: " + ", ".join(f"`novel/{p.name}`" for p in sorted((root / "novel").glob("snapshots_*.png"))),
               "Videos (ground truth | learned): " + (", ".join(f"`novel/{v}`" for v in videos) or "none")]
     tj = _read(root / "two_jugs" / "two_jugs.json")
     if tj:
-        lines += ["", "Two jugs, together and each jug's liquid alone (`two_jugs/two_jugs_solo.png`):", "",
-                  "| scene | particles | Chamfer mm |", "|---|---|---|"]
-        lines += [f"| {k} | {v['particles']} | {v['chamfer_mm']:.1f} |" for k, v in tj.items()]
+        refs = list(dict.fromkeys(n for v in tj.values() for n in v.get("references", {})))
+        rkinds = {"learned": C.LEARNED, **{n: C.kind_of(v["references"][n]) for v in tj.values() for n in v.get("references", {})}}
+        lines += ["", "Two jugs, together and each jug's liquid alone (`two_jugs/two_jugs_solo.png`):", "", *_provenance(root / "two_jugs"),
+                  "| scene | particles | learned Chamfer mm | " + " | ".join(_label(n, rkinds[n]) for n in refs) + " |",
+                  "|---|---|---|" + "---|" * len(refs)]
+        lines += [f"| {k} | {v['particles']} | {v['chamfer_mm']:.1f} | "
+                  + " | ".join(f"{v.get('references', {}).get(n, {}).get('chamfer_mm', NAN):.1f}" for n in refs) + " |"
+                  for k, v in tj.items()]
+        table = {k: {"learned": v["chamfer_mm"], **{n: e["chamfer_mm"] for n, e in v.get("references", {}).items()}}
+                 for k, v in tj.items()}
+        words = C.verdict_lines(table, rkinds, "Chamfer distance, mm")
+        lines += ["", *words] if words else []
     return lines
 
 
@@ -53,16 +94,22 @@ def _cement(root: Path) -> list[str]:
     if res is None:
         return ["(missing: run `fluidmanip experiment cement-mixer`)"]
     spins = next(iter(res.values())).get("drum_rad_s", [])
-    lines = ["Angular velocity of the liquid about the drum axis after the 60-frame spin-up, mean over episodes, per "
-             "episode, and the RMS gap to the ground-truth curve of the same episode "
-             "(`cement_mixer/cement_mixer_angular_velocity.png`):", "",
+    kinds = {k: C.kind_of(v, k) for k, v in res.items()}
+    lines = [*_provenance(root / "cement_mixer"),
+             "Angular velocity of the liquid about the drum axis after the 60-frame spin-up, mean over episodes, per "
+             "episode, and the RMS gap to the ground-truth curve of the same episode (for the chaos floor: to the "
+             "ground truth's own rerun) (`cement_mixer/cement_mixer_angular_velocity.png`):", "",
              "| who | mean rad/s | " + " | ".join(f"drum {w:+.1f} rad/s" for w in spins) + " | RMS gap to ground truth |",
              "|---|---|" + "---|" * len(spins) + "---|"]
-    for k, v in res.items():
-        eps = v.get("episodes_rad_s", [float("nan")] * len(spins))
+    for k in _by_kind(res, kinds):
+        v = res[k]
+        eps = v.get("episodes_rad_s", [NAN] * len(spins))
         gap = v.get("rms_gap_to_ground_truth_rad_s")
-        lines.append(f"| {k} | {v['mean_rad_s']:.3f} | " + " | ".join(f"{e:.3f}" for e in eps) + " | "
+        lines.append(f"| {_label(k, kinds[k])} | {v['mean_rad_s']:.3f} | " + " | ".join(f"{e:.3f}" for e in eps) + " | "
                      + ("" if gap is None else f"{gap:.3f}") + " |")
+    gaps = {k: v.get("rms_gap_to_ground_truth_rad_s", NAN) for k, v in res.items()}
+    words = C.verdict_lines({"cement mixer": gaps}, kinds, "RMS gap of the angular velocity, rad/s", "{:.3f}", " rad/s")
+    lines += ["", *words] if words else ["", "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)"]
     return lines
 
 
@@ -79,15 +126,21 @@ def _tunnelling(root: Path) -> list[str]:
              "", "| who | speed | crossings / step | crossed a wall | inside walls at end | below floor at end | "
              "one step: enters or jumps a wall | one step: inside a wall |",
              "|---|---|---|---|---|---|---|---|"]
-    nan = float("nan")
-    for who, rows in res.items():
+    nan = NAN
+    kinds = {who: C.kind_of(next(iter(rows.values()), {}), who) for who, rows in res.items()}
+    for who in _by_kind(res, kinds):
+        rows = res[who]
         for sp in speeds:
             if sp in rows:
                 r = rows[sp]
-                lines.append(f"| {who} | {float(sp):g}× | {r.get('crossings', nan):.4f} | {r.get('crossed', nan):.3f} | "
+                lines.append(f"| {_label(who, kinds[who])} | {float(sp):g}× | {r.get('crossings', nan):.4f} | {r.get('crossed', nan):.3f} | "
                              f"{r.get('wall_leaks', nan):.3f} | {r.get('floor_leaks', nan):.3f} | "
                              f"{r.get('step_crossings', nan):.4f} | {r.get('step_inside', nan):.4f} |")
-    return lines
+    for key, what in (("crossings", "particles crossing a wall per step"), ("step_crossings", "one step: entering or jumping a wall")):
+        table = {f"{float(sp):g}×": {who: rows[sp].get(key, nan) for who, rows in res.items() if sp in rows} for sp in speeds}
+        words = C.verdict_lines(table, kinds, what, "{:.4f}", "")
+        lines += ["", *words] if words else []
+    return [*_provenance(root / "tunnelling"), *lines]
 
 
 def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
@@ -145,10 +198,9 @@ def _plot_pours(curves: dict, path: Path) -> Path | None:
     axes[1].set(xlabel="frame", ylabel="jug tilt (degrees)", title="optimised tilt")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=120)
+    with atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 
@@ -161,20 +213,20 @@ def manipulation_page(root: Path, figure_runs: str = "*") -> Path:
     root.mkdir(parents=True, exist_ok=True)
     pour_lines, curves = _pours(root, figure_runs)
     fig = _plot_pours(curves, root / "mpc_pours.png")
-    parts = ["# Novel manipulations, failure cases and MPC pouring", "",
+    parts = ["# Novel manipulations, failure cases and MPC pouring", "", *_provenance(root),
              "Generated by `fluidmanip report manipulation` from the files in this folder; the commands "
-             "that produce them are in docs/protocols.md.", "",
+             "that produce them are in docs/protocols.md. Every table puts the learned models beside the "
+             "trivial predictors (*static*: the liquid stays where it starts; *carried*: it moves rigidly with "
+             "the kinematic object holding it; *ballistic*: free fall onto the floor, containers ignored) and "
+             "the *chaos floor* (the ground truth against itself rerun from a frame 0 moved by 1 % of the "
+             "spacing), where the result files have them.", "",
              "## Zero-shot novel manipulations", "", *_novel(root), "",
              "## Cement mixer", "", *_cement(root), "",
              "## Fast rotation (tunnelling)", "", *_tunnelling(root), "",
-             "## MPC pouring", "", *pour_lines, ""]
+             "## MPC pouring", "", *_provenance(root / "pour"), *pour_lines, ""]
     if fig:
         parts += ["![MPC pours](mpc_pours.png)", ""]
     extra = root / "NOTES.md"
     if extra.is_file():
         parts += ["## Discussion", "", extra.read_text().strip(), ""]
-    out = root / "README.md"
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text("\n".join(parts))
-    os.replace(tmp, out)
-    return out
+    return write_text(root / "README.md", "\n".join(parts))

@@ -2,7 +2,10 @@
 
 Stages pass files: test sets are episode files (generated when missing), every model's rollout on
 every set is a rollout file under ``OUT/rollouts/``, and the tables and figures are computed from
-those files alone, so a rerun only redoes what is missing.
+those files alone, so a rerun only redoes what is missing. Beside the models, every set gets the
+references' rollout files (:mod:`fluidmanip.trivial.registry`: the trivial predictors static, carried
+and ballistic, and the chaos floor); Table 1 shows them and names, in words, a learned value that loses
+to a trivial one.
 
     fluidmanip evaluate --suite paper --models full,ablated,gns,mgn,mgn_star \\
         --checkpoints runs/full/checkpoint.pt,...  --data-dir data/suite --out results/paper
@@ -10,14 +13,15 @@ those files alone, so a rerun only redoes what is missing.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation.evaluate import HISTORY, evaluate_file
 from fluidmanip.errors import ConfigError
+from fluidmanip.evaluation import comparison as C
+from fluidmanip.evaluation.evaluate import HISTORY, evaluate_file
+from fluidmanip.files import atomic_path, write_json, write_text
+from fluidmanip.trivial.registry import REFERENCES, check_model_names, reference_rollouts
 
 # Test-set name -> scene family (the paper's Table 1 rows, plus the teapot of its Figure 1).
 SUITES = {
@@ -68,14 +72,16 @@ def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int 
 def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
                  frames: int | None = None, project_crossings: bool = False,
                  episodes: int | None = None) -> dict[tuple[str, str], Path]:
-    """Roll every model out on every set (its first ``episodes`` episodes, ``frames`` frames); an existing rollout file is kept.
+    """Roll every model out on every set (its first ``episodes`` episodes, ``frames`` frames), and write the
+    references' rollouts beside them; an existing rollout file is kept. Keys are ``(model or reference, set)``.
 
     ``project_crossings`` turns the crossing projection on for every model (offset half a particle
     spacing), so that all models are compared under the same post-step correction.
     """
-    from fluidmanip.checkpoint import load, simulator_from_checkpoint
+    from fluidmanip.checkpoint import load, simulator_from_checkpoint  # the learned side: loaded only to roll out
     from fluidmanip.rollout import rollout_file
 
+    check_model_names(checkpoints)
     paths = {}
     for model, ckpt in checkpoints.items():
         sim = None
@@ -88,6 +94,10 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
                 rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames,
                              episodes=None if episodes is None else list(range(episodes)))
             paths[(model, name)] = path
+    for name, data in sets.items():
+        refs = reference_rollouts(data, out / "rollouts", name, frames=frames, device=device,
+                                  episodes=None if episodes is None else list(range(episodes)))
+        paths.update({(ref, name): p for ref, p in refs.items()})
     return paths
 
 
@@ -100,6 +110,7 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
         curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
         med = np.median(curves, 0)
         out.setdefault(model, {})[name] = {
+            "kind": r["kind"],
             "chamfer_mm_mean": r["chamfer_mm_mean"],
             "chamfer_mm_std": r["chamfer_mm_std"],
             "ms_per_step": r["ms_per_step_mean"],
@@ -117,12 +128,27 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
     return out
 
 
+def kinds(summary: dict) -> dict[str, C.PredictorKind | None]:
+    """Each row's kind (learned, trivial, floor) from its results."""
+    return {m: C.kind_of(next(iter(rows.values()), {}), m) for m, rows in summary.items()}
+
+
+def _ordered(summary: dict) -> list[str]:
+    """Learned models first, then the trivial predictors, then the floor."""
+    k = kinds(summary)
+    order = [C.LEARNED, C.TRIVIAL, C.FLOOR]
+    return sorted(summary, key=lambda m: order.index(k[m]) if k[m] in order else len(order))
+
+
 def table1(summary: dict, sets: list[str]) -> str:
-    """Markdown Table 1: mean ± std Chamfer (mm) per model and set, best per row in bold."""
-    models = list(summary)
-    lines = ["| Test set | N | " + " | ".join(models) + " |", "|---|---|" + "---|" * len(models)]
+    """Markdown Table 1: mean ± std Chamfer (mm) per model and set, the best learned value per row in bold; then
+    the references' columns (marked by kind) and, in words, every learned value that loses to a trivial one."""
+    models = _ordered(summary)
+    k = kinds(summary)
+    heads = [m if k[m] is C.LEARNED else f"{m} ({k[m].value})" for m in models]
+    lines = ["| Test set | N | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(models)]
     for name in sets:
-        vals = [summary[m].get(name, {}).get("chamfer_mm_mean", np.nan) for m in models]
+        vals = [summary[m].get(name, {}).get("chamfer_mm_mean", np.nan) if k[m] is C.LEARNED else np.nan for m in models]
         best = int(np.nanargmin(vals)) if np.isfinite(vals).any() else -1
         n = next((summary[m][name]["particles"] for m in models if name in summary[m]), 0)
         cells = []
@@ -133,6 +159,11 @@ def table1(summary: dict, sets: list[str]) -> str:
             cell = f"{summary[m][name]['chamfer_mm_mean']:.2f} ± {summary[m][name]['chamfer_mm_std']:.2f}"
             cells.append(f"**{cell}**" if i == best else cell)
         lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
+    table = {name: {m: summary[m][name]["chamfer_mm_mean"] for m in models if name in summary[m]} for name in sets}
+    words = C.verdict_lines(table, k, "Chamfer distance, mm")
+    present = {m: REFERENCES[m].description for m in models if m in REFERENCES}
+    if words:
+        lines += ["", *words, "", *C.reference_legend(present)]
     return "\n".join(lines) + "\n"
 
 
@@ -140,7 +171,8 @@ def physics_table(summary: dict, sets: list[str]) -> str:
     """Markdown: per model and set, the mean Chamfer (mm) and the worst episode's leaks at the last frame,
     poured-fraction gap and density gap (the learned-physics limits: 8 mm, 1 %, 0.10, 10 %)."""
     lines = ["| model | set | Chamfer mm | leaks (max) | poured gap (max) | density gap (max) |", "|---|---|---|---|---|---|"]
-    for m, rows in summary.items():
+    for m in _ordered(summary):
+        rows = summary[m]
         for name in sets:
             if name not in rows:
                 continue
@@ -159,17 +191,22 @@ def figure9(summary: dict, sets: list[str], path: Path) -> Path:
     rows = int(np.ceil(len(sets) / cols))
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows), dpi=130)
     FigureCanvasAgg(fig)
+    k = kinds(summary)
+    styles = {C.TRIVIAL: "--", C.FLOOR: ":"}  # references drawn thin and dashed (trivial) or dotted (floor), no band
     for i, name in enumerate(sets):
         ax = fig.add_subplot(rows, cols, i + 1)
-        for model in summary:
+        for model in _ordered(summary):
             if name not in summary[model]:
                 continue
             s = summary[model][name]
             t = np.arange(len(s["curve_mean"]))
             med, mad = np.array(s["curve_median"]), np.array(s["curve_mad"])
-            (line,) = ax.plot(t[HISTORY + 1:], np.array(s["curve_mean"])[HISTORY + 1:], label=model, lw=1.4)
-            ax.fill_between(t[HISTORY + 1:], np.maximum(med - mad, 0)[HISTORY + 1:], (med + mad)[HISTORY + 1:],
-                            color=line.get_color(), alpha=0.2, lw=0)
+            ref = k[model] in styles
+            (line,) = ax.plot(t[HISTORY + 1:], np.array(s["curve_mean"])[HISTORY + 1:], label=model, lw=1.0 if ref else 1.4,
+                              ls=styles.get(k[model], "-"))
+            if not ref:
+                ax.fill_between(t[HISTORY + 1:], np.maximum(med - mad, 0)[HISTORY + 1:], (med + mad)[HISTORY + 1:],
+                                color=line.get_color(), alpha=0.2, lw=0)
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("frame")
         ax.set_ylabel("Chamfer (mm)")
@@ -177,10 +214,8 @@ def figure9(summary: dict, sets: list[str], path: Path) -> Path:
         if i == 0:
             ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp)
-    os.replace(tmp, path)
+    with atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp)
     return path
 
 
@@ -252,15 +287,12 @@ def table3(objects=TABLE3_OBJECTS, factor: float = 3.0) -> str:
 def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS, suite: str = "paper",
                        videos: bool = False) -> list[Path]:
     sets = list(dict.fromkeys(name for _, name in rollouts))
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for p, text in ((out / "table1.md", table1(summary, sets)), (out / "results.json", json.dumps(summary, indent=1)),
-                    (out / "physics.md", physics_table(summary, sets)), (out / "table3_graph_sizes.md", table3(objects))):
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, p)
-        written.append(p)
+    written = [write_text(out / "table1.md", table1(summary, sets)), write_json(out / "results.json", summary),
+               write_text(out / "physics.md", physics_table(summary, sets)), write_text(out / "table3_graph_sizes.md", table3(objects))]
     written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
+    # Pictures show the ground truth and the learned models; the references' numbers are in the tables.
+    k = kinds(summary)
+    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is C.LEARNED}
     for name in SNAPSHOT_SETS.get(suite, ()):
         if name in sets:
             stem = name.lower().replace('-', '_')

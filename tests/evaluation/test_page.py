@@ -12,7 +12,10 @@ def test_page_collects_every_part(tmp_path):
     (root / "novel").mkdir(parents=True)
     (root / "novel" / "results.json").write_text(json.dumps(
         {"full": {"Stirring": {"chamfer_mm_mean": 12.34, "chamfer_mm_std": 1.0, "particles": 2100, "episodes": 2,
-                               "leak_fraction_predicted": 0.0, "ms_per_step": 90.0}}}))
+                               "leak_fraction_predicted": 0.0, "ms_per_step": 90.0}},
+         "static": {"Stirring": {"chamfer_mm_mean": 1.9, "chamfer_mm_std": 0.0, "particles": 2100, "episodes": 2,
+                                 "kind": "trivial"}}}))
+    (root / "novel" / "PROVENANCE.md").write_text("Measured with the current ground truth.")
     (root / "cement_mixer").mkdir()
     (root / "cement_mixer" / "cement_mixer.json").write_text(json.dumps({"ground truth": {"mean_rad_s": 1.5, "curve": [0, 1]}}))
     (root / "tunnelling").mkdir()
@@ -30,7 +33,10 @@ def test_page_collects_every_part(tmp_path):
                  angles=np.linspace(0, 1, 20))
     assert cli.main(["report", "manipulation", "--root", str(root)]) == 0
     page = (root / "README.md").read_text()
-    assert "| Stirring | full | 2100 | 12.3 ± 1.0 |" in page
+    assert "| Stirring | full | 2100 | 12.3 ± 1.0 |" in page and "| Stirring | static (trivial) | 2100 | 1.9 ± 0.0 |" in page
+    assert "- Stirring: full 12.3 mm is worse than the trivial static 1.9 mm." in page
+    assert "> Measured with the current ground truth." in page
+    assert "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)" in page
     assert "| ground truth | 1.500 |  |  |" in page
     assert "| full | 4× | 0.0125 | 0.310 | 0.020 | 0.500 | 0.0031 | 0.0002 |" in page
     assert "| 0.25 | 1 |  | open (plan in the model, replayed) | predicted outflow | 0.250 | 0.270 | +0.020 |" in page

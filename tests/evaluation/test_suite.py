@@ -35,15 +35,22 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
                      "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res"), "--only-rollouts"])
     assert code == 0 and not (tmp_path / "res" / "results.json").exists()
-    assert len(list((tmp_path / "res" / "rollouts").glob("*.h5"))) == 4
+    # 2 models and the 4 references (static, carried, ballistic, chaos floor) on 2 sets.
+    assert len(list((tmp_path / "res" / "rollouts").glob("*.h5"))) == 12
     code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
                      "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res"),
                      "--videos"])
     assert code == 0
     res = json.loads((tmp_path / "res" / "results.json").read_text())
-    assert set(res) == {"full", "gns"} and set(res["full"]) == {"Rotation", "Wine-Beaker"}
+    assert set(res) == {"full", "gns", "static", "carried", "ballistic", "chaos_floor"}
+    assert set(res["full"]) == {"Rotation", "Wine-Beaker"}
+    assert res["full"]["Rotation"]["kind"] == "learned" and res["static"]["Rotation"]["kind"] == "trivial"
+    assert res["chaos_floor"]["Rotation"]["kind"] == "floor"
     table = (tmp_path / "res" / "table1.md").read_text()
-    assert table.count("**") == 4  # one best cell per row
+    rows = [line for line in table.splitlines() if line.startswith("| Rotation") or line.startswith("| Wine-Beaker")]
+    assert [row.count("**") for row in rows] == [2, 2]  # one best learned cell per row
+    assert "| full | gns | static (trivial) | carried (trivial) | ballistic (trivial) | chaos_floor (floor) |" in table
+    assert "Chaos floor (the ground truth against itself" in table
     assert (tmp_path / "res" / "figure9_chamfer_curves.png").stat().st_size > 5000
     assert (tmp_path / "res" / "snapshots_wine_beaker.png").exists()
     assert (tmp_path / "res" / "video_wine_beaker.mp4").stat().st_size > 1000
@@ -78,3 +85,13 @@ def test_suite_sets_can_be_chosen(tmp_path):
         test_sets("paper", tmp_path, 1, 2, 8, only=["Rotatio"])
     sets = test_sets("paper", tmp_path, 1, 2, 8, only=["Rotation"])
     assert list(sets) == ["Rotation"] and sets["Rotation"].exists()
+
+
+def test_table_names_a_learned_value_that_loses_to_a_trivial_one():
+    row = {"chamfer_mm_std": 0.0, "particles": 10}
+    summary = {"full": {"S": {**row, "chamfer_mm_mean": 8.3, "kind": "learned"}},
+               "static": {"S": {**row, "chamfer_mm_mean": 1.9, "kind": "trivial"}},
+               "chaos_floor": {"S": {**row, "chamfer_mm_mean": 1.0, "kind": "floor"}}}
+    table = table1(summary, ["S"])
+    assert "| S | 10 | **8.30 ± 0.00** | 1.90 ± 0.00 | 1.00 ± 0.00 |" in table
+    assert "- S: full 8.3 mm is worse than the trivial static 1.9 mm." in table
