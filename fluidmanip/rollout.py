@@ -24,8 +24,8 @@ import h5py
 import numpy as np
 import torch
 
+from fluidmanip.atomic import atomic_file
 from fluidmanip.data import episodes as E
-from fluidmanip.files import atomic_path
 from fluidmanip.graph.build import HISTORY
 from fluidmanip.state import EpisodeSimulator
 
@@ -111,7 +111,7 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
     ``teacher_forced``: write one-step predictions from the true states (:func:`one_step`) instead of a rollout.
     ``kind``: what ``sim`` is (stored with every episode).
     """
-    with atomic_path(out) as tmp:
+    with atomic_file(out) as tmp:
         with E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
             meta = ef.meta
             E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from fluidmanip.evaluation import comparison as C
-from fluidmanip.files import atomic_path, write_text
+from fluidmanip.atomic import atomic_file
+from fluidmanip.files import write_text
 
 NAN = float("nan")
 
@@ -198,7 +199,7 @@ def _plot_pours(curves: dict, path: Path) -> Path | None:
     axes[1].set(xlabel="frame", ylabel="jug tilt (degrees)", title="optimised tilt")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    with atomic_path(path, ".png") as tmp:
+    with atomic_file(path, ".png") as tmp:
         fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path

@@ -20,7 +20,8 @@ import numpy as np
 from fluidmanip.errors import ConfigError
 from fluidmanip.evaluation import comparison as C
 from fluidmanip.evaluation.evaluate import HISTORY, evaluate_file
-from fluidmanip.files import atomic_path, write_json, write_text
+from fluidmanip.atomic import atomic_file
+from fluidmanip.files import write_json, write_text
 from fluidmanip.trivial.registry import REFERENCES, check_model_names, reference_rollouts
 
 # Test-set name -> scene family (the paper's Table 1 rows, plus the teapot of its Figure 1).
@@ -214,7 +215,7 @@ def figure9(summary: dict, sets: list[str], path: Path) -> Path:
         if i == 0:
             ax.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(path, ".png") as tmp:
+    with atomic_file(path, ".png") as tmp:
         fig.savefig(tmp)
     return path
 

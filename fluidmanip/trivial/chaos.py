@@ -28,11 +28,11 @@ import h5py
 import numpy as np
 import yaml
 
+from fluidmanip.atomic import atomic_file
 from fluidmanip.config import from_dict
 from fluidmanip.data import episodes as E
 from fluidmanip.data.generate import episode_params
 from fluidmanip.evaluation.metrics import chamfer_curve
-from fluidmanip.files import atomic_path
 from fluidmanip.graph.build import HISTORY
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import simulate
@@ -82,7 +82,7 @@ def chaos_file(data: str | Path, out: str | Path, frames: int | None = None, epi
                noise: float = NOISE, seed: int = 0, device: str = "cpu") -> Path:
     """Write the chaos-floor rollout file ``out`` for episodes of ``data`` (indices ``episodes``, the first
     ``frames`` frames), atomically."""
-    with atomic_path(out) as tmp, E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
+    with atomic_file(out) as tmp, E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
         meta = ef.meta
         E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
         f.attrs["format"] = ROLLOUT_FORMAT
