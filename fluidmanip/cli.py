@@ -182,7 +182,7 @@ def _evaluate_suite(args) -> int:
 
     models = [m for m in (args.models or "").split(",") if m]
     ckpts = [Path(c) for c in (args.checkpoints or "").split(",") if c]
-    if not models or len(models) != len(ckpts):
+    if (not models and not args.references_only) or len(models) != len(ckpts):
         raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
     out = args.out or Path("results") / args.suite
     only = [n for n in (args.sets or "").split(",") if n]
@@ -192,6 +192,7 @@ def _evaluate_suite(args) -> int:
     if args.only_rollouts:
         return 0
     summary = S.summarize(rollouts)
+    summary = S.with_earlier_rows(summary, out) if args.references_only else summary
     written = S.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
     print(S.table1(summary, list(sets)))
     for w in written:
@@ -407,6 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--videos", action="store_true", help="also write a ground truth | models mp4 of each snapshot set")
     ev.add_argument("--project-crossings", action="store_true",
                     help="suite rollouts with the crossing projection on for every model")
+    ev.add_argument("--references-only", action="store_true",
+                    help="suite: no models; add the trivial predictors and the chaos floor beside OUT/results.json's learned rows")
     ev.add_argument("--only-rollouts", action="store_true",
                     help="write the missing rollouts and stop (run several at once on disjoint --models, then report)")
     ev.set_defaults(func=cmd_evaluate)

@@ -15,6 +15,7 @@ the episodes and frames of a learned rollout file, so a single file's report sho
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     """Metrics of every episode of a rollout file, and their mean and std."""
     rows = []
     with open_rollouts(path) as f:
+        solver = json.loads(_str(f.attrs["solver"])) if "solver" in f.attrs else None
         for name in sorted(f["episodes"]):
             g = f["episodes"][name]
             true, pred, poses = g["positions"][()], g["predicted"][()], g["poses"][()]
@@ -120,6 +122,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     return {
         "file": str(path),
         "kind": rows[0]["kind"] if rows else C.LEARNED.value,
+        "solver": solver,  # the ground truth's settings (of the episodes the rollouts were scored against)
         "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
         "chamfer_mm_mean": float(np.nanmean(scores)),
         "chamfer_mm_std": float(np.nanstd(scores)),

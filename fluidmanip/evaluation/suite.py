@@ -13,6 +13,7 @@ to a trivial one.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,7 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
         med = np.median(curves, 0)
         out.setdefault(model, {})[name] = {
             "kind": r["kind"],
+            "solver": r["solver"],
             "chamfer_mm_mean": r["chamfer_mm_mean"],
             "chamfer_mm_std": r["chamfer_mm_std"],
             "ms_per_step": r["ms_per_step_mean"],
@@ -127,6 +129,37 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
             "rollouts": str(path),
         }
     return out
+
+
+def with_earlier_rows(summary: dict, out: Path) -> dict:
+    """``summary`` with the rows of ``out/results.json`` for the models it lacks put first (an earlier run's
+    learned rows, when only the references were rolled out now)."""
+    path = Path(out) / "results.json"
+    earlier = json.loads(path.read_text()) if path.is_file() else {}
+    return {**{m: rows for m, rows in earlier.items() if m not in summary}, **summary}
+
+
+def ground_truth_note(summary: dict) -> list[str]:
+    """A warning, when the rows were scored against ground truths of different solver settings (or settings
+    not recorded), naming which rows came from which; nothing when they all agree."""
+    groups: dict[str, list[str]] = {}
+    for m, rows in summary.items():
+        for row in rows.values():
+            key = json.dumps(row["solver"], sort_keys=True) if row.get("solver") else ""
+            if m not in groups.setdefault(key, []):
+                groups[key].append(m)
+    if len(groups) < 2:
+        return []
+    parts = []
+    for key, models in groups.items():
+        if key:
+            solver = json.loads(key)
+            brief = ", ".join(f"{k} {solver[k]}" for k in ("friction", "film_coulomb", "coulomb", "substeps") if k in solver)
+            parts.append(f"{', '.join(models)}: test sets of the solver settings recorded in their rollouts ({brief}, ...)")
+        else:
+            parts.append(f"{', '.join(models)}: test sets whose solver settings the results do not record (measured before they were)")
+    return ["> **Rows from different ground truths.** " + "; ".join(parts) + ". Rows of different ground truths were not "
+            "scored on the same episodes: compare them as orders of magnitude, not digit by digit."]
 
 
 def kinds(summary: dict) -> dict[str, C.PredictorKind | None]:
@@ -165,6 +198,9 @@ def table1(summary: dict, sets: list[str]) -> str:
     present = {m: REFERENCES[m].description for m in models if m in REFERENCES}
     if words:
         lines += ["", *words, "", *C.reference_legend(present)]
+    note = ground_truth_note(summary)
+    if note:
+        lines += ["", *note]
     return "\n".join(lines) + "\n"
 
 

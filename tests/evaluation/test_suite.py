@@ -50,7 +50,12 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     rows = [line for line in table.splitlines() if line.startswith("| Rotation") or line.startswith("| Wine-Beaker")]
     assert [row.count("**") for row in rows] == [2, 2]  # one best learned cell per row
     assert "| full | gns | static (trivial) | carried (trivial) | ballistic (trivial) | chaos_floor (floor) |" in table
-    assert "Chaos floor (the ground truth against itself" in table
+    assert "Chaos floor (the ground truth against itself" in table and "different ground truths" not in table
+    # References alone, added beside the learned rows already in results.json.
+    assert cli.main(["evaluate", "--suite", "mini", "--references-only", "--data-dir", str(tmp_path / "data"), "--episodes", "1",
+                     "--frames", "10", "--out", str(tmp_path / "res")]) == 0
+    again = json.loads((tmp_path / "res" / "results.json").read_text())
+    assert list(again) == list(res) and again["full"] == res["full"]
     assert (tmp_path / "res" / "figure9_chamfer_curves.png").stat().st_size > 5000
     assert (tmp_path / "res" / "snapshots_wine_beaker.png").exists()
     assert (tmp_path / "res" / "video_wine_beaker.mp4").stat().st_size > 1000
@@ -95,3 +100,15 @@ def test_table_names_a_learned_value_that_loses_to_a_trivial_one():
     table = table1(summary, ["S"])
     assert "| S | 10 | **8.30 ± 0.00** | 1.90 ± 0.00 | 1.00 ± 0.00 |" in table
     assert "- S: full 8.3 mm is worse than the trivial static 1.9 mm." in table
+
+
+def test_rows_from_different_ground_truths_are_named():
+    from fluidmanip.evaluation.suite import ground_truth_note, with_earlier_rows
+
+    row = {"chamfer_mm_std": 0.0, "particles": 10, "chamfer_mm_mean": 1.0}
+    now = {"static": {"S": {**row, "kind": "trivial", "solver": {"friction": 0.5, "substeps": 4}}}}
+    assert ground_truth_note(now) == []
+    merged = {"full": {"S": row}, **now}  # a row written before the solver settings were recorded
+    note = " ".join(ground_truth_note(merged))
+    assert "full: test sets whose solver settings the results do not record" in note and "static: " in note
+    assert "friction 0.5" in note and "Rows from different ground truths" in table1(merged, ["S"])
