@@ -35,6 +35,11 @@ def _read(path: Path):
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+def _num(value, fmt: str) -> str:
+    """``value`` formatted, or a dash where there is none (a reference has no step time)."""
+    return fmt.format(value) if isinstance(value, (int, float)) and np.isfinite(value) else "–"
+
+
 def _provenance(folder: Path) -> list[str]:
     """``folder/PROVENANCE.md`` as a block quote (what the numbers below were measured with), or nothing."""
     p = folder / "PROVENANCE.md"
@@ -65,7 +70,8 @@ def _novel(root: Path) -> list[str]:
         for model in _by_kind([m for m in res if name in res[m]], kinds):
             r = res[model][name]
             lines.append(f"| {name} | {_label(model, kinds[model])} | {r.get('particles', '')} | {r['chamfer_mm_mean']:.1f} ± "
-                         f"{r['chamfer_mm_std']:.1f} | {r.get('leak_fraction_predicted', NAN):.3f} | {r.get('ms_per_step', NAN):.0f} | "
+                         f"{r['chamfer_mm_std']:.1f} | {_num(r.get('leak_fraction_predicted'), '{:.3f}')} | "
+                         f"{_num(r.get('ms_per_step'), '{:.0f}')} | "
                          f"{r.get('episodes', '')} |")
     table = {name: {m: res[m][name]["chamfer_mm_mean"] for m in res if name in res[m]} for name in tasks}
     words = C.verdict_lines(table, kinds, "Chamfer distance, mm")
