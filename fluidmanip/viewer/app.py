@@ -14,7 +14,9 @@ Frames are streamed: each change of frame sends that frame's particles (position
 and object poses, nothing else, so the page's memory and the start-up time do not grow with the
 episode's length. Playback runs on a thread that sends at most ``MAX_UPDATES_PER_S`` frames a
 second and skips frames to keep real time when a frame takes longer; viser drops updates of a
-node that the browser has not received yet, so a slow browser shows fewer frames, never late ones.
+node that the browser has not received yet, and the browser applies what arrived between two of
+its animation frames as one batch, so a slow browser shows fewer frames, never late ones. The
+time readout and the Chamfer marker follow playback four times a second.
 All state changes go through one lock: slider callbacks, playback and the GUI may come from
 different threads.
 """
@@ -38,7 +40,7 @@ from fluidmanip.viewer.sides import Side
 MAX_UPDATES_PER_S = 30.0
 LAYOUTS = ("side by side", "overlay", "ground truth only", "prediction only")
 COLORINGS = ("speed", "source")
-_PLOT_UPDATE_S = 0.25  # the Chamfer marker follows playback at this interval at most
+_TEXT_UPDATE_S = 0.25  # during playback, the time readout and the Chamfer marker follow at this interval at most
 
 
 def shared_episodes(truth: TrajectoryFile, rollout: TrajectoryFile | None) -> list[str]:
@@ -68,7 +70,7 @@ class ViewerApp:
         self.vmax = 1.0
         self.sides: dict[str, Side] = {}
         self.curve: ChamferCurve | None = None
-        self._plot_sent = 0.0
+        self._text_sent = 0.0
         if not 0 <= episode < len(self.names):
             raise DataError(f"--episode {episode} is out of range: {len(self.names)} episode(s) to show")
         server.scene.set_up_direction("+z")
@@ -145,7 +147,7 @@ class ViewerApp:
             self.frames = ep.frames if pred is None else min(ep.frames, pred.frames)
             if not 0 <= frame < self.frames:
                 raise DataError(f"--frame {frame} is out of range: episode {name} has {self.frames} frames")
-            first = self.truth[frame]
+            first = self.truth[frame]  # for the scene's extent
             sample = np.unique(np.linspace(0, self.frames - 1, min(8, self.frames)).astype(int))
             self.vmax = C.default_vmax([self.truth.speed(int(t), self.dt) for t in sample])
             self.vmax_input.value = round(self.vmax, 3)
@@ -155,7 +157,7 @@ class ViewerApp:
             self.sides["truth"] = Side(self.server, "truth", "ground truth", ep, self.extent, size, first,
                                        self._colors(self.truth, frame, C.TRUTH_RGB))
             if self.pred is not None:
-                model = str((pred.attrs if pred is not None else {}).get("model", "")) or "model"
+                model = str(pred.attrs.get("model", "")) or "model"
                 self.sides["prediction"] = Side(self.server, "prediction", f"prediction ({model})", ep, self.extent,
                                                 size, self.pred[frame], self._colors(self.pred, frame, C.PREDICTION_RGB),
                                                 offset=self.offset)
@@ -168,14 +170,18 @@ class ViewerApp:
             self.frame = -1
             if self.pred is not None:
                 self.curve = ChamferCurve(ep.reader(), pred.reader(predicted=True), self.frames,
-                                          on_progress=lambda v: self._update_plot(force=True)).start()
+                                          on_progress=lambda _: self._locked(self._update_plot)).start()
             self.slider.value = frame
             self.show(frame)
 
     # ------------------------------------------------------------------------------- drawing
+    def _by_source(self) -> bool:
+        return self.coloring.value == "source" and self.has_prediction
+
     def _colors(self, reader, t: int, rgb) -> np.ndarray:
-        if self.coloring.value == "source" and self.has_prediction:
-            return C.solid_colors(reader.particles, rgb)
+        """``[N, 3]`` speed colours, or in source colouring the side's one colour ``[3]``."""
+        if self._by_source():
+            return np.asarray(rgb, np.uint8)
         return C.speed_colors(reader.speed(t, self.dt), self.vmax)
 
     def show(self, t: int, force: bool = False) -> None:
@@ -189,8 +195,12 @@ class ViewerApp:
                 self.sides["truth"].update(t, self.truth[t], self._colors(self.truth, t, C.TRUTH_RGB))
                 if "prediction" in self.sides:
                     self.sides["prediction"].update(t, self.pred[t], self._colors(self.pred, t, C.PREDICTION_RGB))
-            self.clock.content = f"t = {t * self.dt:.3f} s (frame {t} of {self.frames - 1})"
-            self._update_plot()
+            # Text and plot are extra messages per frame: during playback they follow at a slower pace.
+            now = time.perf_counter()
+            if not self.playing or now - self._text_sent >= _TEXT_UPDATE_S:
+                self._text_sent = now
+                self.clock.content = f"t = {t * self.dt:.3f} s (frame {t} of {self.frames - 1})"
+                self._update_plot()
 
     def redraw(self) -> None:
         with self._lock:
@@ -227,13 +237,13 @@ class ViewerApp:
                     client.camera.position, client.camera.look_at = pos, look
             self.redraw()
 
-    def _update_plot(self, force: bool = False) -> None:
+    def _locked(self, fn) -> None:
+        with self._lock:
+            fn()
+
+    def _update_plot(self) -> None:
         if self.plot is None or self.curve is None:
             return
-        now = time.perf_counter()
-        if not force and self.playing and now - self._plot_sent < _PLOT_UPDATE_S:
-            return
-        self._plot_sent = now
         values = self.curve.values.copy()
         marker = np.full(self.frames, np.nan)
         marker[self.frame] = values[self.frame]

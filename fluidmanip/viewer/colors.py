@@ -1,11 +1,10 @@
 """Particle colours for the viewer: speed through a colour map, or one colour per source.
 
 :func:`speed_colors` maps speeds ``[N]`` (m/s) linearly onto matplotlib's ``viridis`` (dark violet
-at rest, yellow at ``vmax`` and above) as ``uint8`` RGB ``[N, 3]``, through a 256-entry lookup
-table :data:`SPEED_LUT`; viridis is perceptually uniform and readable by colour-blind viewers, and
-none of its entries is grey, so drawn particles can be told from meshes and the page's background
-(the browser test relies on that). :data:`TRUTH_RGB` and :data:`PREDICTION_RGB` colour the two
-trajectories in ``source`` colouring.
+at rest, yellow at ``vmax`` and above) as ``uint8`` RGB ``[N, 3]``, through the 256-entry table
+:data:`SPEED_LUT`. viridis is perceptually uniform and readable by colour-blind viewers, and none of its entries is grey, so drawn particles can be told
+from meshes and the page's background (the browser test relies on that). :data:`TRUTH_RGB` and
+:data:`PREDICTION_RGB` colour the two trajectories in ``source`` colouring.
 """
 
 from __future__ import annotations
@@ -23,10 +22,6 @@ def speed_colors(speed: np.ndarray, vmax: float) -> np.ndarray:
     scale = (len(SPEED_LUT) - 1) / max(float(vmax), 1e-9)
     idx = np.clip(np.asarray(speed, np.float64) * scale, 0, len(SPEED_LUT) - 1).astype(np.int64)
     return SPEED_LUT[idx]
-
-
-def solid_colors(n: int, rgb: tuple[int, int, int]) -> np.ndarray:
-    return np.broadcast_to(np.asarray(rgb, np.uint8), (n, 3))
 
 
 def default_vmax(speeds: list[np.ndarray]) -> float:

@@ -6,10 +6,13 @@ or in the same place. A side's nodes live under ``/<name>/``: ``particles`` (a p
 ``objects/<k>`` (object ``k``'s mesh, moved to its pose every frame), ``floor<k>`` (a grid for a
 floor, which the ground truth treats as a half-space) and ``label``.
 
-Only the current frame is ever sent to the browser: :meth:`Side.update` replaces the point
-cloud's positions and colours and the kinematic objects' poses. Positions go out as float16
-relative to the side's node (viser's default precision; 0.25 mm resolution at 0.4 m), colours
-as uint8 RGB: 9 bytes per particle and frame.
+Only the current frame is ever sent to the browser: :meth:`Side.update` sends the particles'
+positions (float16 relative to the side's node: viser's default precision, 0.25 mm at 0.4 m;
+6 bytes per particle), their colours when they changed (uint8 RGB, 3 bytes per particle) and the
+kinematic objects' poses. Each node update is one message that the browser handles on its main
+thread, so a frame is kept to few of them: one cloud per side (viser's client rebuilds a cloud's
+material when its colours change, which costs about as much as a second message, fewer than
+splitting the particles into one constant-colour cloud per colour would), and two per moving object.
 """
 
 from __future__ import annotations
@@ -26,13 +29,15 @@ MESH_OPACITY = 0.35
 class Side:
     def __init__(self, server, name: str, label: str, ep, extent: Extent, point_size: float,
                  first: np.ndarray, colors: np.ndarray, offset: np.ndarray | None = None):
-        """Add the nodes of ``ep`` at frame 0 (``first`` ``[N, 3]`` positions, ``colors`` ``[N, 3]`` uint8)."""
+        """Add the nodes of ``ep`` at frame 0 (``first`` ``[N, 3]`` positions, ``colors`` ``[N, 3]`` or
+        ``[3]`` uint8)."""
         self.server, self.name, self.ep = server, name, ep
         scene = server.scene
         self.group = scene.add_frame(f"/{name}", show_axes=False,
                                      position=np.zeros(3) if offset is None else np.asarray(offset, np.float64))
-        self.points = scene.add_point_cloud(f"/{name}/particles", np.asarray(first, np.float32), colors,
-                                            point_size=point_size, point_shape="circle", point_shading="flat")
+        self.points = scene.add_point_cloud(f"/{name}/particles", np.asarray(first, np.float32),
+                                            np.asarray(colors, np.uint8), point_size=point_size,
+                                            point_shape="circle", point_shading="flat")
         self.meshes, self.floors = {}, []
         for k, o in enumerate(ep.objects):
             pose = ep.poses[0, k]
@@ -58,17 +63,21 @@ class Side:
                                           cell_size=0.02, section_size=0.1, position=at, wxyz=wxyz(pose),
                                           shadow_opacity=0.0)
 
-    def update(self, t: int, positions: np.ndarray, colors: np.ndarray) -> None:
-        """Show frame ``t``: particle ``positions`` ``[N, 3]`` (m), ``colors`` ``[N, 3]`` uint8."""
+    def update(self, t: int, positions: np.ndarray, colors: np.ndarray | None = None) -> None:
+        """Show frame ``t``: particle ``positions`` ``[N, 3]`` (m); ``colors`` ``[N, 3]`` or ``[3]`` uint8,
+        or None to keep the current ones."""
         self.points.points = np.asarray(positions, np.float32)
-        self.points.colors = colors
+        if colors is not None:
+            self.set_colors(colors)
         for k in self.kinematic:
             pose = self.ep.poses[t, k]
             self.meshes[k].position = pose[:3]
             self.meshes[k].wxyz = wxyz(pose)
 
     def set_colors(self, colors: np.ndarray) -> None:
-        self.points.colors = colors
+        colors = np.asarray(colors, np.uint8)
+        if colors.shape != self.points.colors.shape or not np.array_equal(colors, self.points.colors):
+            self.points.colors = colors
 
     def set_point_size(self, size: float) -> None:
         self.points.point_size = float(size)

@@ -38,7 +38,12 @@ def test_frame_reader_matches_the_dataset_in_any_order(tmp_path):
 def test_speed_colours_span_viridis():
     c = speed_colors(np.array([0.0, 0.5, 1.0, 7.0]), vmax=1.0)
     assert (c[0] == SPEED_LUT[0]).all() and (c[2] == SPEED_LUT[-1]).all() and (c[3] == SPEED_LUT[-1]).all()
-    assert not (c[1] == SPEED_LUT[0]).all()
+    assert (c[1] == SPEED_LUT[127]).all()
+
+
+def drawn(side) -> np.ndarray:
+    """The particle positions a side's cloud holds, as float32."""
+    return side.points.points.astype(np.float32)
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +57,9 @@ def test_a_frame_sends_its_particles_and_poses(rollout):
         with TrajectoryFile(rollout) as tf:
             ep = tf.episode(0)
             truth, pred, poses = ep.positions[12], ep.predicted[12], ep.poses[12]
-        sent = app.sides["truth"].points.points
         # float16 on the wire: 2^-11 relative, 0.2 mm at these 0.3 m coordinates
-        np.testing.assert_allclose(sent.astype(np.float32), truth, atol=3e-4)
-        np.testing.assert_allclose(app.sides["prediction"].points.points.astype(np.float32), pred, atol=3e-4)
+        np.testing.assert_allclose(drawn(app.sides["truth"]), truth, atol=3e-4)
+        np.testing.assert_allclose(drawn(app.sides["prediction"]), pred, atol=3e-4)
         np.testing.assert_allclose(app.sides["truth"].meshes[2].position, poses[2, :3])
 
 
@@ -74,7 +78,7 @@ def test_episode_choice_loads_the_other_episode(rollout):
         with TrajectoryFile(rollout) as tf:
             first = tf.episode(1).positions[0]
         assert app.ep.name == "00001" and app.frame == 0
-        np.testing.assert_allclose(app.sides["truth"].points.points.astype(np.float32), first, atol=3e-4)
+        np.testing.assert_allclose(drawn(app.sides["truth"]), first, atol=3e-4)
 
 
 def test_chamfer_curve_is_the_evaluation_metric(rollout):
