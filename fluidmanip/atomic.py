@@ -2,7 +2,8 @@
 
 :func:`atomic_file` yields a temporary path beside the destination (same directory, so the final
 :func:`os.replace` is atomic on POSIX file systems) and renames it onto the destination only when
-the block finishes without an exception; otherwise the temporary file is removed.
+the block finishes without an exception; otherwise the temporary file is removed. The result gets
+the permissions a plain ``open`` would give it (``0666`` less the umask), not the temporary's ``0600``.
 :func:`atomic_dir` does the same for a directory of many files (a per-frame export): the files are
 written into a hidden sibling directory that is renamed to the destination at the end.
 """
@@ -19,6 +20,18 @@ from typing import Iterator
 from fluidmanip.errors import FluidmanipError
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _plain_mode(path: str | os.PathLike, directory: bool) -> None:
+    # mkstemp / mkdtemp create private (0600 / 0700) entries; the result should carry the
+    # permissions an ordinary open() or mkdir() would have given it.
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path for ``path``; on success it replaces ``path``, on failure it is removed.
@@ -31,6 +44,7 @@ def atomic_file(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
+        _plain_mode(tmp, directory=False)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -54,6 +68,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
         yield tmp
+        _plain_mode(tmp, directory=True)
         if path.exists():
             path.rmdir()  # empty, checked above
         os.replace(tmp, path)

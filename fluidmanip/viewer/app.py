@@ -8,7 +8,7 @@ are predictions, the prediction beside it or on top of it (:mod:`fluidmanip.view
 adds the controls: episode choice, a frame slider, play / pause, playback speed (x real time),
 layout, colouring (speed on viridis, or truth blue / prediction orange), the colour scale's top,
 point size, mesh visibility, and for rollouts the per-frame Chamfer curve (mm; filled in the
-background, :mod:`fluidmanip.viewer.chamfer`) with the current frame marked.
+background, :mod:`fluidmanip.viewer.chamfer`) with the current frame's value below it.
 
 Frames are streamed: each change of frame sends that frame's particles (positions and colours)
 and object poses, nothing else, so the page's memory and the start-up time do not grow with the
@@ -16,7 +16,7 @@ episode's length. Playback runs on a thread that sends at most ``MAX_UPDATES_PER
 second and skips frames to keep real time when a frame takes longer; viser drops updates of a
 node that the browser has not received yet, and the browser applies what arrived between two of
 its animation frames as one batch, so a slow browser shows fewer frames, never late ones. The
-time readout and the Chamfer marker follow playback four times a second.
+time readout and the Chamfer value follow playback four times a second.
 All state changes go through one lock: slider callbacks, playback and the GUI may come from
 different threads.
 """
@@ -40,7 +40,7 @@ from fluidmanip.viewer.sides import Side
 MAX_UPDATES_PER_S = 30.0
 LAYOUTS = ("side by side", "overlay", "ground truth only", "prediction only")
 COLORINGS = ("speed", "source")
-_TEXT_UPDATE_S = 0.25  # during playback, the time readout and the Chamfer marker follow at this interval at most
+_TEXT_UPDATE_S = 0.25  # during playback, the time readout and the Chamfer value follow at this interval at most
 
 
 def shared_episodes(truth: TrajectoryFile, rollout: TrajectoryFile | None) -> list[str]:
@@ -71,6 +71,7 @@ class ViewerApp:
         self.sides: dict[str, Side] = {}
         self.curve: ChamferCurve | None = None
         self._text_sent = 0.0
+        self._plotted = -1
         if not 0 <= episode < len(self.names):
             raise DataError(f"--episode {episode} is out of range: {len(self.names)} episode(s) to show")
         server.scene.set_up_direction("+z")
@@ -104,11 +105,9 @@ class ViewerApp:
         if self.has_prediction:
             with gui.add_folder("Chamfer distance"):
                 self.plot = gui.add_uplot(
-                    (np.zeros(2), np.zeros(2), np.full(2, np.nan)),
-                    (viser.uplot.Series(label="frame"),
-                     viser.uplot.Series(label="mm", stroke="#d62728", width=1.5),
-                     viser.uplot.Series(label="now", stroke="#000000", points={"show": True, "size": 7}, width=0)),
-                    scales={"x": {"time": False}}, aspect=1.6)
+                    (np.zeros(1), np.zeros(1)),
+                    (viser.uplot.Series(label="frame"), viser.uplot.Series(label="mm", stroke="#d62728", width=1.5)),
+                    scales={"x": {"time": False, "auto": True}, "y": {"auto": True}}, aspect=1.6)
                 self.chamfer_text = gui.add_markdown("")
 
         self.slider.on_update(lambda _: self.show(int(self.slider.value)))
@@ -169,6 +168,7 @@ class ViewerApp:
                 self.episode_menu.value = name
             self.frame = -1
             if self.pred is not None:
+                self._plotted = -1
                 self.curve = ChamferCurve(ep.reader(), pred.reader(predicted=True), self.frames,
                                           on_progress=lambda _: self._locked(self._update_plot)).start()
             self.slider.value = frame
@@ -245,11 +245,11 @@ class ViewerApp:
         if self.plot is None or self.curve is None:
             return
         values = self.curve.values.copy()
-        marker = np.full(self.frames, np.nan)
-        marker[self.frame] = values[self.frame]
-        self.plot.data = (np.arange(self.frames, dtype=np.float64), values, marker)
+        done = np.count_nonzero(~np.isnan(values))  # a prefix: the curve is computed in frame order
+        if done != self._plotted:  # the plot gets the frames computed so far (uPlot takes no NaN)
+            self._plotted = done
+            self.plot.data = (np.arange(done, dtype=np.float64), values[:done])
         v = values[self.frame]
-        done = np.count_nonzero(~np.isnan(values))
         mean = np.nanmean(values) if done else float("nan")
         self.chamfer_text.content = (f"frame {self.frame}: {'…' if np.isnan(v) else f'{v:.2f} mm'} · mean "
                                      f"{mean:.2f} mm" + ("" if done == self.frames else f" ({done}/{self.frames} frames)"))

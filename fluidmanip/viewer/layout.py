@@ -57,14 +57,16 @@ def side_offset(extent: Extent, gap: float = 0.15) -> np.ndarray:
 
 def camera_for(extent: Extent, offset: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(position [3], look_at [3])`` of a camera in front (-y) of and above the scene, seeing the
-    truth and, with ``offset``, the prediction beside it."""
+    truth and, with ``offset``, the prediction beside it. Both are moved right by a quarter of the
+    scene's radius, so the scene sits left of the control panel that viser docks on the right."""
     lo, hi = extent.lo.copy(), extent.hi.copy()
     if offset is not None:
         hi = np.maximum(hi, extent.hi + offset)
         lo = np.minimum(lo, extent.lo + offset)
     center = 0.5 * (lo + hi)
     r = max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
-    return center + np.array([0.0, -1.5 * r, 0.7 * r]), center
+    look = center + np.array([0.25 * r, 0.0, 0.0])
+    return look + np.array([0.0, -1.25 * r, 0.55 * r]), look
 
 
 def wxyz(pose: np.ndarray) -> np.ndarray:

@@ -188,3 +188,15 @@ def test_interrupted_export_leaves_nothing(source, tmp_path, monkeypatch):
 def test_predicted_needs_a_rollout(source, tmp_path):
     with pytest.raises(FluidmanipError, match="rollout file"):
         export(source, "npz", tmp_path / "x", predicted=True)
+
+
+def test_exports_get_ordinary_permissions(source, tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    (out,) = export(source, "npz", tmp_path / "npz")
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
+    export(source, "ply", tmp_path / "ply")
+    assert stat.S_IMODE((tmp_path / "ply").stat().st_mode) == 0o777 & ~mask
