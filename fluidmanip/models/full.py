@@ -33,11 +33,17 @@ class FullModel(nn.Module):
         liquid_dim: width of the liquid node features (15, or 12 with invariant features).
         ll_dim: width of the liquid-liquid edge features (4, or 7 with invariant features).
         split_first_layer: run edge MLPs with the split first layer (same output, fewer FLOPs).
+        linear_skip: add to the decoded acceleration a linear map of each particle's normalized node features
+            and of the sum of its normalized liquid-object edge features. Two relations the liquid leans on
+            are linear in the inputs: a particle keeps its last acceleration while nothing changes, and one
+            in contact with a moving wall takes the wall's coming displacement relative to its own. Through
+            the latents' LayerNorms the deep path must rebuild such magnitudes; the skip carries them
+            directly and leaves the rest (pressure, impacts) to the message passing. Zero at initialization.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
-                 liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"]):
+                 liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False):
         super().__init__()
         self.mesh_nodes = mesh_nodes
         self.update_objects = update_objects and mesh_nodes
@@ -74,6 +80,11 @@ class FullModel(nn.Module):
             if k not in self.edge_sets:
                 del self.edge_enc[k], self.in_norm[k]
         self.decoder = MLP(latent, 3, latent, layers, norm=False)
+        self.skip = None
+        if linear_skip:
+            self.skip = nn.ModuleDict({"liquid": nn.Linear(liquid_dim, 3, bias=False), "ol": nn.Linear(ol_dim, 3, bias=False)})
+            for lin in self.skip.values():
+                nn.init.zeros_(lin.weight)
 
     def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
         """The raw feature matrix behind each input normalizer."""
@@ -81,8 +92,10 @@ class FullModel(nn.Module):
 
     def forward(self, g: Graph) -> torch.Tensor:
         """Normalized accelerations ``[N, 3]`` of the liquid nodes of ``g``."""
-        v = {k: self.node_enc[k](self.in_norm[k](g.nodes[k])) for k in self.node_sets}
-        e = {k: self.edge_enc[k](self.in_norm[k](g.edges[k][2])) for k in self.edge_sets}
+        x_nodes = {k: self.in_norm[k](g.nodes[k]) for k in self.node_sets}
+        x_edges = {k: self.in_norm[k](g.edges[k][2]) for k in self.edge_sets}
+        v = {k: self.node_enc[k](x) for k, x in x_nodes.items()}
+        e = {k: self.edge_enc[k](x) for k, x in x_edges.items()}
         idx = {k: g.edges[k][:2] for k in self.edge_sets}
         for blk in self.blocks:
             new_e = {}
@@ -103,4 +116,8 @@ class FullModel(nn.Module):
                 v[k] = v[k] + u
             for k, de in new_e.items():
                 e[k] = e[k] + de
-        return self.decoder(v["liquid"])
+        out = self.decoder(v["liquid"])
+        if self.skip is not None:
+            n_l = out.shape[0]
+            out = out + self.skip["liquid"](x_nodes["liquid"]) + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
+        return out

@@ -16,6 +16,7 @@ class TrainConfig:
     latent: int = 128  # latent width and MLP hidden width (paper: 128)
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
+    linear_skip: bool = False  # full / ablated: a linear map of the normalized node and liquid-object features added to the output
     r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
     surface_velocity: bool = False  # add the closest surface point's relative velocity to liquid-object edges

@@ -52,8 +52,9 @@ def _device(cfg: TrainConfig) -> torch.device:
 def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
-    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls) and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features, contact_growth, density_feature and signed_walls apply to the full and ablated models, "
+    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls or cfg.linear_skip) \
+            and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls and linear_skip apply to the full and ablated models, "
                           f"not {cfg.model!r}")
     from fluidmanip.graph.build import lattice_density
 
@@ -76,6 +77,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args.update(liquid_dim=3 * (HISTORY - 1), ll_dim=7)
     if settings.density_rest is not None:
         args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
+    if cfg.linear_skip:
+        args["linear_skip"] = True
     return args
 
 

@@ -58,3 +58,24 @@ def test_ablated_has_no_mesh_or_object_update_parameters(tiny_dataset):
     g = graphs(tiny_dataset, GraphSettings(0.009, 0.0144, mesh_nodes=False))[0]
     assert ablated(g).shape == (g.num_liquid, 3)
     assert set(MODELS) >= {"full", "ablated"}
+
+
+def test_linear_skip_adds_a_linear_map_of_node_and_contact_features(tiny_dataset):
+    """Zero at initialization (the model equals one without the skip); set by hand, the output moves by exactly
+    the mapped normalized node features plus the summed normalized liquid-object features of each particle."""
+    g = batch_graphs(graphs(tiny_dataset, GraphSettings(0.009, 0.0144)))
+    torch.manual_seed(0)
+    plain = build_model("full", latent=16, steps=2)
+    skip = build_model("full", latent=16, steps=2, linear_skip=True)
+    skip.load_state_dict(plain.state_dict(), strict=False)
+    torch.testing.assert_close(skip(g), plain(g))
+    with torch.no_grad():
+        skip.skip["liquid"].weight[:, :3] = torch.eye(3)
+        skip.skip["ol"].weight[:, :3] = 2.0 * torch.eye(3)
+    x_l = skip.in_norm["liquid"](g.nodes["liquid"])[:, :3]
+    recv, _, f = g.edges["ol"]
+    assert recv.numel() > 0
+    x_o = torch.zeros_like(x_l).index_add_(0, recv, 2.0 * skip.in_norm["ol"](f)[:, :3])
+    torch.testing.assert_close(skip(g) - plain(g), x_l + x_o, atol=1e-5, rtol=1e-5)
+    skip(g).square().sum().backward()
+    assert float(skip.skip["ol"].weight.grad.abs().sum()) > 0
