@@ -111,7 +111,7 @@ def _hull(vertices: np.ndarray) -> np.ndarray | None:
 
 class Carried(TrivialPredictor):
     name = "carried"
-    description = "liquid moves rigidly with the kinematic object whose convex hull holds it at the start; static elsewhere"
+    description = "liquid inside a kinematic object's convex hull at the start moves rigidly with it, the rest stays"
 
     def set_meshes(self, meshes, kinematic, planes=None):
         super().set_meshes(meshes, kinematic, planes)
@@ -149,7 +149,7 @@ class Ballistic(TrivialPredictor):
     """Args: ``gravity`` (m/s^2, world, ``[3]``), ``clearance`` (m above a floor plane where particles stop)."""
 
     name = "ballistic"
-    description = "free fall from the start velocity; floor planes stop the liquid; containers ignored"
+    description = "free fall from the start velocity, stopped on floor planes, containers ignored"
 
     def __init__(self, dt: float = 1.0 / 60.0, gravity=(0.0, 0.0, -9.81), clearance: float = 0.003):
         super().__init__(dt)
