@@ -165,13 +165,17 @@ def main() -> None:
         t0 = time.perf_counter()
         write_rollout(path, args.particles, args.frames)
         result = {"particles": args.particles, "frames": args.frames, "file_mb": path.stat().st_size / 1e6,
-                  "write_s": time.perf_counter() - t0, "cpu_count": os.cpu_count()}
+                  "write_s": time.perf_counter() - t0, "cpu_count": os.cpu_count(),
+                  "load_average_1min_at_start": os.getloadavg()[0]}
         result["server"] = server_side(path, args.frames, args.seeks)
         result["browser"] = {"skipped": "--no-browser"} if args.no_browser else browser_side(path)
+    result["load_average_1min_at_end"] = os.getloadavg()[0]  # other work on the machine slows every number
     with atomic_file(args.out, ".json") as tmp:
         tmp.write_text(json.dumps(result, indent=1))
     s, b = result["server"], result["browser"]
-    print(f"{args.particles} particles x {args.frames} frames (truth + prediction), file {result['file_mb']:.0f} MB")
+    print(f"{args.particles} particles x {args.frames} frames (truth + prediction), file {result['file_mb']:.0f} MB; "
+          f"load average {result['load_average_1min_at_start']:.1f} -> {result['load_average_1min_at_end']:.1f} "
+          f"on {result['cpu_count']} cores")
     print(f"  start-up                         {s['startup_s']:.2f} s")
     for k in ("show_sequential_ms", "show_random_seek_ms"):
         print(f"  {k:32s} mean {s[k]['mean']:.1f}  p50 {s[k]['p50']:.1f}  p95 {s[k]['p95']:.1f} ms")

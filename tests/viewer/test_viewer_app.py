@@ -102,3 +102,14 @@ def test_separate_rollout_must_share_episodes(tmp_path):
     with pytest.raises(DataError, match="holds none of the episodes"):
         with running_viewer(truth, rollout=other, port=0):
             pass
+
+
+def test_a_separate_rollout_adds_its_predictions(tmp_path):
+    truth = write_episodes(tmp_path / "e.h5", episodes=2, frames=10, side=3)
+    other = write_rollout(tmp_path / "r.h5", episodes=2, frames=10, side=3, drift=0.05)
+    with running_viewer(truth, rollout=other, port=0) as (app, _):
+        app.show(9)
+        with TrajectoryFile(other) as tf:
+            pred = tf.episode(0).predicted[9]
+        assert set(app.sides) == {"truth", "prediction"}
+        np.testing.assert_allclose(drawn(app.sides["prediction"]), pred, atol=3e-4)
