@@ -12,7 +12,6 @@ from plyfile import PlyData
 from exchange_fixtures import DT, SPACING, write_episodes, write_rollout
 from fluidmanip.data.trajectories import TrajectoryFile
 from fluidmanip.errors import FluidmanipError
-from fluidmanip.geometry.pose import apply
 from fluidmanip.interop import vtk as vtk_mod
 from fluidmanip.interop.boundary import sample_mesh
 from fluidmanip.interop.export import export
