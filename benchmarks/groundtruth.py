@@ -104,7 +104,7 @@ def validate(out: Path, orifice_holes: list[int]) -> None:
     for r in incl:
         print(f"incline 30 deg, {r['substeps']} substeps: speed after 1 s {r['speed']:.3f} m/s, law {r['law']:.3f}")
     for r in orif:
-        print(f"orifice {r['hole_spacings']} spacings: Cd {r['Cd']:.2f} (sharp 0.61)  Cv {r['Cv']:.2f} (0.97)  head {r['head_m'] * 1000:.0f} mm")
+        print(f"orifice {r['hole_spacings']} spacings: Cd {r['Cd']:.2f} (sharp 0.61)  Cv {r['Cv']:.2f} (0.97; core {r['Cv_core']:.2f}, outer {r['Cv_outer']:.2f})  head {r['head_m'] * 1000:.0f} mm")
     print(f"rest: density mean {rest['density_mean']:.4f} p99 {rest['density_p99']:.4f}, jitter {rest['jitter']:.2f} m/s^2")
     for r in start:
         print(f"start {r['family']} episode {r['episode']}: sinks {r['drop_mm']:.2f} mm in 1 s, jitter first 10 frames "

@@ -132,7 +132,8 @@ def orifice(params: PBFParams, hole: int = 6, tank: int = 24, depth: int = 14, w
     Over ``window`` (s, after the release) the discharge ``Q`` is the particle volume leaving the
     tank per second, and the head ``H`` the liquid's mean height above the inner bottom; the jet
     speed is the mean downward speed of the particles one hole width below the outlet, compared
-    with ``sqrt(2 g (H + that drop))``.
+    with ``sqrt(2 g (H + that drop))``; ``Cv_core`` and ``Cv_outer`` split it into the jet's core (within a
+    quarter hole width of its axis) and the rest, to tell losses at the rim from losses in the bulk.
     """
     s = params.spacing
     w = hole * s
@@ -159,9 +160,17 @@ def orifice(params: PBFParams, hole: int = 6, tank: int = 24, depth: int = 14, w
     zmid = 0.5 * (traj[f0 + 1:f1 + 1, :, 2] + traj[f0:f1, :, 2])
     band = np.abs(zmid + drop) < 0.5 * s
     v_jet = float(vz[band].mean()) if band.any() else float("nan")
-    cv = v_jet / math.sqrt(2 * G * (head + drop))
+    v_ideal = math.sqrt(2 * G * (head + drop))
+    cv = v_jet / v_ideal
+    # Where the jet is slow: its core (within a quarter hole width of its axis) against its outer part.
+    xy = 0.5 * (traj[f0 + 1:f1 + 1, :, :2] + traj[f0:f1, :, :2])
+    r = np.linalg.norm(xy - (xy[band].mean(0) if band.any() else 0.0), axis=-1)
+    core = band & (r < 0.25 * w)
+    outer = band & (r >= 0.25 * w)
+    cv_core = float(vz[core].mean()) / v_ideal if core.any() else float("nan")
+    cv_outer = float(vz[outer].mean()) / v_ideal if outer.any() else float("nan")
     return {"hole_spacings": hole, "particles": len(pts), "substeps": run.substeps, "head_m": head,
-            "Q_m3_s": q, "Cd": cd, "jet_speed": v_jet, "Cv": cv}
+            "Q_m3_s": q, "Cd": cd, "jet_speed": v_jet, "Cv": cv, "Cv_core": cv_core, "Cv_outer": cv_outer}
 
 
 # ---------------------------------------------------------------------------------------------- rest and starts

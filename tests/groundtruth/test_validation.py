@@ -15,6 +15,8 @@ def test_orifice_measures_a_draining_jet():
     # The head is the liquid's height: ~8 spacings at the start, falling while it drains.
     assert 0.02 < r["head_m"] < 8 * 0.006
     assert r["Q_m3_s"] == pytest.approx(r["Cd"] * (4 * 0.006) ** 2 * math.sqrt(2 * 9.81 * r["head_m"]))
+    # The jet's mean speed is a weighted mean of its core's and its outer part's.
+    assert min(r["Cv_core"], r["Cv_outer"]) <= r["Cv"] <= max(r["Cv_core"], r["Cv_outer"])
 
 
 def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
