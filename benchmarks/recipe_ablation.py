@@ -27,7 +27,7 @@ from fluidmanip.evaluation.probes import free_fall  # noqa: E402
 
 OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_size", "lr_init", "lr_final",
            "invariant_features", "gravity_given", "contact_growth", "density_feature", "pushforward", "pushforward_after",
-           "surface_velocity", "signed_walls", "noise_correction", "loss", "huber_delta", "linear_skip")
+           "surface_velocity", "signed_walls", "noise_correction", "loss", "huber_delta", "linear_skip", "drift")
 
 
 def main() -> None:

@@ -78,7 +78,7 @@ class EpisodeSet:
 
 
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
-                 correction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                 correction: float = 0.0, drift_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -88,6 +88,12 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     the share c of the position noise as well (1: the target is the true next position), so the model
     also learns to push a particle that has come too close to a wall or its neighbours back to where the
     data keep it: the restoring response that a rollout's drift needs.
+
+    ``drift_std`` (m / frame): one velocity offset ``dv`` ~ N(0, drift_std^2) per axis for the whole window,
+    added to every input velocity (frame t-j moves by ``-j dv``; the last input position stays), while the
+    target still lands on the true next position. A liquid that lags behind its moving container in a
+    rollout looks like this; with Galilean-invariant features only the walls reveal the offset, so the
+    model learns to make a liquid in contact co-move with its walls.
     """
     x = w.positions[:-1]
     target = w.positions[-1]
@@ -97,4 +103,8 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         pos_noise = torch.cat([torch.zeros_like(x[:1]), vel_noise.cumsum(0)], 0)
         x = x + pos_noise
         target = target + (1.0 - correction) * pos_noise[-1]
+    if drift_std > 0:
+        dv = torch.randn(3, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * drift_std
+        back = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
+        x = x - back[:, None, None] * dv
     return x, acceleration(target, x[-1], x[-2])

@@ -31,6 +31,7 @@ class TrainConfig:
     pushforward_after: int = 0  # gradient steps of one-step training before the unrolls begin
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
+    drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0

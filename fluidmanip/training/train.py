@@ -83,7 +83,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
 
 
 def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int, t: int, unroll: int, noise_std: float,
-                    generator: torch.Generator, noise_correction: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    generator: torch.Generator, noise_correction: float = 0.0,
+                    drift_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
     without gradient, so the loss step sees the model's own drift.
 
@@ -95,7 +96,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
     from fluidmanip.simulator import advance
 
     w = episodes.window(i, t)
-    x, a = noisy_inputs(w, noise_std, generator, noise_correction)
+    x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
@@ -109,14 +110,15 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 
 def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple],
                generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0,
-               noise_correction: float = 0.0) -> torch.Tensor:
+               noise_correction: float = 0.0, drift_std: float = 0.0) -> torch.Tensor:
     """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
     or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
     for win in windows:
         i, t = win[0], win[1]
         unroll = win[2] if len(win) > 2 else 0
-        x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction)
+        x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction,
+                                      drift_std)
         graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
         g = gravity_tensor(settings, a)
         targets.append(a if g is None else a - g)
@@ -175,6 +177,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     """
     if cfg.loss not in ("mse", "huber"):
         raise ConfigError(f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
+    if cfg.drift < 0:
+        raise ConfigError(f"drift must be >= 0 (spacings per frame), got {cfg.drift}")
     if not 0.0 <= cfg.noise_correction <= 1.0:
         raise ConfigError(f"noise_correction must lie in [0, 1], got {cfg.noise_correction}")
     rank, world = _distributed()
@@ -212,7 +216,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         gen.set_state(ckpt["rng"][rank]["torch"])
     else:
         fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed,
-                        target_shift=settings.gravity, noise_correction=cfg.noise_correction)
+                        target_shift=settings.gravity, noise_correction=cfg.noise_correction,
+                        drift_std=cfg.drift * episodes.spacing)
     train_model = model
     if world > 1:
         for buf in model.buffers():  # every rank uses rank 0's statistics
@@ -249,7 +254,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         windows = [sample_window(episodes, rng, cfg.pushforward if step >= cfg.pushforward_after else 0)
                    for _ in range(cfg.batch_size)]
         loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta,
-                          cfg.noise_correction)
+                          cfg.noise_correction, cfg.drift * episodes.spacing)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

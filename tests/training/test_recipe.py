@@ -122,3 +122,17 @@ def test_noise_correction_outside_zero_one_is_refused(tiny_dataset, tmp_path):
     cfg = small_config(tiny_dataset, tmp_path, noise_correction=1.5)
     with pytest.raises(ConfigError, match="noise_correction"):
         train(cfg, progress=False)
+
+
+def test_drift_adds_one_velocity_offset_that_the_target_removes(tiny_dataset):
+    """Every input velocity of every particle moves by the same dv, the last input position stays, and the
+    integrated target lands on the true next position."""
+    episodes = EpisodeSet([str(tiny_dataset)])
+    w = episodes.window(0, 7)
+    x, a = noisy_inputs(w, 0.0, torch.Generator().manual_seed(4), 1.0, drift_std=2e-3)
+    clean = w.positions[:-1]
+    torch.testing.assert_close(x[-1], clean[-1])
+    dv = (x[1:] - x[:-1]) - (clean[1:] - clean[:-1])  # [H, N, 3]
+    assert float(dv[0, 0].norm()) > 1e-4
+    torch.testing.assert_close(dv, dv[:1, :1].expand_as(dv), atol=1e-7, rtol=0)
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), w.positions[-1], atol=1e-7, rtol=0)
