@@ -12,7 +12,7 @@ latent: 48
 processor_steps: 4
 mlp_layers: 2
 batch_size: 2
-steps: 5000
+steps: 4000
 lr_init: 5.0e-4
 lr_final: 1.0e-5
 stats_samples: 200
