@@ -22,7 +22,14 @@ def test_page_collects_every_part(tmp_path):
     (root / "tunnelling" / "tunnelling.json").write_text(json.dumps(
         {"ground truth": {"1.0": {"crossings": 0.0, "crossed": 0.0, "wall_leaks": 0.0, "floor_leaks": 0.0}},
          "full": {"4.0": {"crossings": 0.0125, "crossed": 0.31, "wall_leaks": 0.02, "floor_leaks": 0.5,
-                          "step_crossings": 0.0031, "step_inside": 0.0002}}}))
+                          "step_crossings": 0.0031, "step_inside": 0.0002}},
+         "carried": {"4.0": {"crossings": 0.0, "crossed": 0.0, "wall_leaks": 0.0, "floor_leaks": 0.0,
+                             "step_crossings": 0.0, "step_inside": 0.0, "kind": "trivial"}}}))
+    (root / "two_jugs").mkdir()
+    (root / "two_jugs" / "two_jugs.json").write_text(json.dumps(
+        {"together": {"chamfer_mm": 9.3, "particles": 2000, "kind": "learned",
+                      "references": {"static": {"chamfer_mm": 60.0, "kind": "trivial"},
+                                     "chaos_floor": {"chamfer_mm": 2.5, "kind": "floor"}}}}))
     for target, gt, closed in ((0.25, 0.27, False), (0.5, 0.41, True)):
         d = root / "pour" / f"target-{target}"
         d.mkdir(parents=True)
@@ -39,6 +46,8 @@ def test_page_collects_every_part(tmp_path):
     assert "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)" in page
     assert "| ground truth | 1.500 |  |  |" in page
     assert "| full | 4× | 0.0125 | 0.310 | 0.020 | 0.500 | 0.0031 | 0.0002 |" in page
+    assert "- 4×: full 0.0125 is worse than the trivial carried 0.0000." in page
+    assert "| together | 2000 | 9.3 | 60.0 | 2.5 |" in page and "together 2.5 mm (best learned 3.7× it)" in page
     assert "| 0.25 | 1 |  | open (plan in the model, replayed) | predicted outflow | 0.250 | 0.270 | +0.020 |" in page
     assert "| 0.50 | 1 |  | closed (replans from the ground truth) | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
     assert (root / "mpc_pours.png").stat().st_size > 5000
