@@ -30,6 +30,12 @@ OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_
            "surface_velocity", "signed_walls", "noise_correction", "loss", "huber_delta", "linear_skip", "drift")
 
 
+def frames_within(curve: list[float], limit_mm: float) -> int:
+    """Frames from the start before the Chamfer curve (mm per frame) first exceeds ``limit_mm`` (its length if never)."""
+    over = [i for i, c in enumerate(curve) if c > limit_mm]
+    return over[0] if over else len(curve)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rows", nargs="+", help="NAME=CHECKPOINT")
@@ -68,6 +74,12 @@ def main() -> None:
             cells.append(f"{s['chamfer_mm_mean']:.1f} / {100 * s['leak_fraction_max']:.0f} % / {s['poured_gap_max']:.2f} / "
                          f"{100 * s['density_gap_max']:.0f} %")
         lines.append(f"| {r['name']} | {opts} | {r['steps']} | " + " | ".join(cells) + f" | {r['free_fall']['acceleration_over_g']:.2f} |")
+    lines += ["", "| row | set | Chamfer at frame 30 / 60 / 120 (mm) | frames until 10 mm |", "|---|---|---|---|"]
+    for r in rows:
+        for n in names:
+            curve = r["sets"][n]["curve_mean"]
+            at = " / ".join(f"{curve[min(f, len(curve) - 1)]:.1f}" for f in (30, 60, 120))
+            lines.append(f"| {r['name']} | {n} | {at} | {frames_within(curve, 10.0)} |")
     text = "\n".join(lines) + "\n"
     (args.out / "ablation.md").write_text(text)
     print(text)

@@ -41,6 +41,8 @@ def test_recipe_ablation_script(tiny_dataset, tmp_path):
     rows = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     assert [r["name"] for r in rows] == ["plain", "physics"]
     assert rows[1]["differs"] == {"invariant_features": True, "gravity_given": True}
+    md = (tmp_path / "abl" / "ablation.md").read_text()
+    assert "frames until 10 mm" in md and md.count("| Rotation |") == 2
     assert "Rotation" in rows[0]["sets"] and "free_fall" in rows[0]
     assert "| physics |" in (tmp_path / "abl" / "ablation.md").read_text()
 
