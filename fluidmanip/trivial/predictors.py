@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 from fluidmanip.geometry import pose as P
 from fluidmanip.integrator import next_position
@@ -105,7 +105,7 @@ def _hull(vertices: np.ndarray) -> np.ndarray | None:
     """Half-space equations ``[F, 4]`` of the convex hull of body-frame vertices (None for a degenerate mesh)."""
     try:
         return ConvexHull(vertices).equations
-    except Exception:  # scipy raises QhullError for flat or tiny vertex sets: such an object holds no liquid
+    except (QhullError, ValueError):  # flat or too few vertices: such an object holds no liquid
         return None
 
 
