@@ -7,6 +7,11 @@ held-out rollouts (raw network, no crossing projection, all frames) and the free
 Per row: the options that differ from the first row's config, the steps trained, and per test set the
 mean Chamfer (mm) and the worst episode's leaks, poured-fraction gap and density gap. Writes
 ``OUT/ablation.json`` and ``OUT/ablation.md``; rollout files go to ``OUT/rollouts`` (not committed).
+
+Rows evaluated by separate runs (e.g. in parallel, each with its own ``--out``) are joined into one table,
+their options compared with the first row's, without rolling anything out again::
+
+    python benchmarks/recipe_ablation.py --merge a/ablation.json b/ablation.json --out results/recipe
 """
 
 from __future__ import annotations
@@ -38,7 +43,8 @@ def frames_within(curve: list[float], limit_mm: float) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rows", nargs="+", help="NAME=CHECKPOINT")
+    ap.add_argument("rows", nargs="*", help="NAME=CHECKPOINT")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None, help="join the rows of these ablation.json files instead")
     ap.add_argument("--sets", default="Rotation,Wine-Beaker")
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--data-dir", type=Path, default=Path("data/suite"))
@@ -46,6 +52,17 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--frames", type=int, default=None, help="test episodes' length (default 415)")
     args = ap.parse_args()
+    if bool(args.rows) == bool(args.merge):
+        ap.error("give NAME=CHECKPOINT rows, or --merge with ablation.json files")
+    if args.merge:
+        rows = [r for path in args.merge for r in json.loads(path.read_text())]
+        base = C.load(rows[0]["checkpoint"])["config"]
+        for r in rows:
+            cfg = C.load(r["checkpoint"])["config"]
+            r["differs"] = {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)}
+        names = list(rows[0]["sets"])
+        write_tables(rows, names, args.out)
+        return
     torch.set_num_threads(args.threads)
     ckpts = dict(r.split("=", 1) for r in args.rows)
     sets = S.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
@@ -61,9 +78,13 @@ def main() -> None:
         rows.append({"name": name, "checkpoint": path, "steps": int(ck["step"]),
                      "differs": {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)},
                      "free_fall": free_fall(sim, float(ck["spacing"])), "sets": summary[name]})
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "ablation.json").write_text(json.dumps(rows))  # one line: it holds per-frame curves
-    names = list(sets)
+    write_tables(rows, list(sets), args.out)
+
+
+def write_tables(rows: list[dict], names: list[str], out: Path) -> None:
+    """``OUT/ablation.json`` (the rows) and ``OUT/ablation.md`` (the two tables), printed too."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ablation.json").write_text(json.dumps(rows))  # one line: it holds per-frame curves
     head = "| row | options | steps | " + " | ".join(f"{n} Chamfer mm / leaks / poured gap / density gap" for n in names) + " | free fall a/g |"
     lines = [head, "|" + "---|" * (4 + len(names))]
     for r in rows:
@@ -81,7 +102,7 @@ def main() -> None:
             at = " / ".join(f"{curve[min(f, len(curve) - 1)]:.1f}" for f in (30, 60, 120))
             lines.append(f"| {r['name']} | {n} | {at} | {frames_within(curve, 10.0)} |")
     text = "\n".join(lines) + "\n"
-    (args.out / "ablation.md").write_text(text)
+    (out / "ablation.md").write_text(text)
     print(text)
 
 

@@ -45,6 +45,13 @@ def test_recipe_ablation_script(tiny_dataset, tmp_path):
     assert "frames until 10 mm" in md and md.count("| Rotation |") == 2
     assert "Rotation" in rows[0]["sets"] and "free_fall" in rows[0]
     assert "| physics |" in (tmp_path / "abl" / "ablation.md").read_text()
+    # Rows of separate runs join into one table, options compared with the first row of the first file.
+    (tmp_path / "one.json").write_text(json.dumps(rows[1:]))
+    (tmp_path / "two.json").write_text(json.dumps(rows[:1]))
+    script("recipe_ablation.py", "--merge", tmp_path / "one.json", tmp_path / "two.json", "--out", tmp_path / "joined")
+    joined = json.loads((tmp_path / "joined" / "ablation.json").read_text())
+    assert [r["name"] for r in joined] == ["physics", "plain"]
+    assert joined[0]["differs"] == {} and joined[1]["differs"] == {"invariant_features": False, "gravity_given": False}
 
 
 @pytest.mark.parametrize("flag", ["--skip-validation"])
