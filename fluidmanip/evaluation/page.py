@@ -143,11 +143,13 @@ def _tunnelling(root: Path) -> list[str]:
                 lines.append(f"| {_label(who, kinds[who])} | {float(sp):g}× | {r.get('crossings', nan):.4f} | {r.get('crossed', nan):.3f} | "
                              f"{r.get('wall_leaks', nan):.3f} | {r.get('floor_leaks', nan):.3f} | "
                              f"{r.get('step_crossings', nan):.4f} | {r.get('step_inside', nan):.4f} |")
+    words = []
     for key, what in (("crossings", "particles crossing a wall per step"), ("step_crossings", "one step: entering or jumping a wall")):
         table = {f"{float(sp):g}×": {who: rows[sp].get(key, nan) for who, rows in res.items() if sp in rows} for sp in speeds}
-        words = C.verdict_lines(table, kinds, what, "{:.4f}", "")
-        lines += ["", *words] if words else []
-    return [*_provenance(root / "tunnelling"), *lines]
+        words += ["", *C.verdict_lines(table, kinds, what, "{:.4f}", "")]
+    if not any(words):
+        words = ["", "(no trivial rows: rerun `fluidmanip experiment tunnelling` to add them)"]
+    return [*_provenance(root / "tunnelling"), *lines, *words]
 
 
 def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
@@ -230,7 +232,9 @@ def manipulation_page(root: Path, figure_runs: str = "*") -> Path:
              "## Zero-shot novel manipulations", "", *_novel(root), "",
              "## Cement mixer", "", *_cement(root), "",
              "## Fast rotation (tunnelling)", "", *_tunnelling(root), "",
-             "## MPC pouring", "", *_provenance(root / "pour"), *pour_lines, ""]
+             "## MPC pouring", "", *_provenance(root / "pour"),
+             "The trivial predictors have no part here: the runs are scored by the fill the ground truth reaches, "
+             "not by a distance between trajectories.", "", *pour_lines, ""]
     if fig:
         parts += ["![MPC pours](mpc_pours.png)", ""]
     extra = root / "NOTES.md"
