@@ -213,7 +213,8 @@ def physics_table(summary: dict, sets: list[str]) -> str:
         for name in sets:
             if name not in rows:
                 continue
-            r = rows[name]
+            r = {"leak_fraction_max": np.nan, "poured_gap_max": np.nan, "density_gap_max": np.nan, **rows[name]}
+            # Rows of results written before a measure existed show it as nan.
             lines.append(f"| {m} | {name} | {r['chamfer_mm_mean']:.1f} | {100 * r['leak_fraction_max']:.1f} % | "
                          f"{r['poured_gap_max']:.2f} | {100 * r['density_gap_max']:.0f} % |")
     return "\n".join(lines) + "\n"

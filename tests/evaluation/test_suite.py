@@ -103,7 +103,7 @@ def test_table_names_a_learned_value_that_loses_to_a_trivial_one():
 
 
 def test_rows_from_different_ground_truths_are_named():
-    from fluidmanip.evaluation.suite import ground_truth_note, with_earlier_rows
+    from fluidmanip.evaluation.suite import ground_truth_note, physics_table, with_earlier_rows
 
     row = {"chamfer_mm_std": 0.0, "particles": 10, "chamfer_mm_mean": 1.0}
     now = {"static": {"S": {**row, "kind": "trivial", "solver": {"friction": 0.5, "substeps": 4}}}}
@@ -112,3 +112,4 @@ def test_rows_from_different_ground_truths_are_named():
     note = " ".join(ground_truth_note(merged))
     assert "full: test sets whose solver settings the results do not record" in note and "static: " in note
     assert "friction 0.5" in note and "Rows from different ground truths" in table1(merged, ["S"])
+    assert "| full | S | 1.0 | nan % | nan | nan % |" in physics_table(merged, ["S"])  # measures it predates
