@@ -146,7 +146,7 @@ def _tunnelling(root: Path) -> list[str]:
     words = []
     for key, what in (("crossings", "particles crossing a wall per step"), ("step_crossings", "one step: entering or jumping a wall")):
         table = {f"{float(sp):g}×": {who: rows[sp].get(key, nan) for who, rows in res.items() if sp in rows} for sp in speeds}
-        words += ["", *C.verdict_lines(table, kinds, what, "{:.4f}", "")]
+        words += ["", *C.verdict_lines(table, kinds, what, "{:.2g}", "")]  # fractions down to 1e-5: keep 2 digits
     if not any(words):
         words = ["", "(no trivial rows: rerun `fluidmanip experiment tunnelling` to add them)"]
     return [*_provenance(root / "tunnelling"), *lines, *words]

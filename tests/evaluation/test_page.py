@@ -46,7 +46,7 @@ def test_page_collects_every_part(tmp_path):
     assert "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)" in page
     assert "| ground truth | 1.500 |  |  |" in page
     assert "| full | 4× | 0.0125 | 0.310 | 0.020 | 0.500 | 0.0031 | 0.0002 |" in page
-    assert "- 4×: full 0.0125 is worse than the trivial carried 0.0000." in page
+    assert "- 4×: full 0.013 is worse than the trivial carried 0." in page
     assert "| together | 2000 | 9.3 | 60.0 | 2.5 |" in page and "together 2.5 mm (best learned 3.7× it)" in page
     assert "| 0.25 | 1 |  | open (plan in the model, replayed) | predicted outflow | 0.250 | 0.270 | +0.020 |" in page
     assert "| 0.50 | 1 |  | closed (replans from the ground truth) | predicted outflow | 0.500 | 0.410 | -0.090 |" in page
