@@ -29,6 +29,7 @@ import torch  # noqa: E402
 from fluidmanip import checkpoint as C  # noqa: E402
 from fluidmanip.evaluation import suite as S  # noqa: E402
 from fluidmanip.evaluation.probes import free_fall  # noqa: E402
+from fluidmanip.files import write_text  # noqa: E402
 
 OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_size", "lr_init", "lr_final",
            "invariant_features", "gravity_given", "contact_growth", "density_feature", "pushforward", "pushforward_after",
@@ -83,8 +84,7 @@ def main() -> None:
 
 def write_tables(rows: list[dict], names: list[str], out: Path) -> None:
     """``OUT/ablation.json`` (the rows) and ``OUT/ablation.md`` (the two tables), printed too."""
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "ablation.json").write_text(json.dumps(rows))  # one line: it holds per-frame curves
+    write_text(out / "ablation.json", json.dumps(rows))  # one line: it holds per-frame curves
     head = "| row | options | steps | " + " | ".join(f"{n} Chamfer mm / leaks / poured gap / density gap" for n in names) + " | free fall a/g |"
     lines = [head, "|" + "---|" * (4 + len(names))]
     for r in rows:
@@ -102,7 +102,7 @@ def write_tables(rows: list[dict], names: list[str], out: Path) -> None:
             at = " / ".join(f"{curve[min(f, len(curve) - 1)]:.1f}" for f in (30, 60, 120))
             lines.append(f"| {r['name']} | {n} | {at} | {frames_within(curve, 10.0)} |")
     text = "\n".join(lines) + "\n"
-    (out / "ablation.md").write_text(text)
+    write_text(out / "ablation.md", text)
     print(text)
 
 

@@ -18,7 +18,6 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -28,6 +27,7 @@ import torch  # noqa: E402
 
 from fluidmanip.data.statistics import fit_normalizers  # noqa: E402
 from fluidmanip.data.windows import EpisodeSet  # noqa: E402
+from fluidmanip.files import write_json  # noqa: E402
 from fluidmanip.graph.build import batch_graphs  # noqa: E402
 from fluidmanip.models import mlp as MLP  # noqa: E402
 from fluidmanip.models.registry import build_model  # noqa: E402
@@ -118,10 +118,7 @@ def main() -> None:
         MLP.EdgeMLP.gather = "select"
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "threads": args.threads,
               "data": str(args.data), "rows": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, args.out)
+    write_json(args.out, result, indent=2)
     print(f"{'model':6s} {'code':6s} {'size':>7s} {'batch':>5s} {'windows/s':>9s} {'ms/step':>8s}  " + " ".join(f"{k:>9s}" for k in STAGES))
     for r in rows:
         print(f"{r['model']:6s} {r['code']:6s} {r['blocks']:>3d}x{r['latent']:<3d} {r['batch']:5d} {r['windows_per_s']:9.2f} {r['ms_per_step']:8.0f}  "

@@ -112,15 +112,22 @@ def particle_mask(rgb: np.ndarray, tolerance: float = 24.0, source_colors: bool 
 
 
 def wait_for(page, condition: Callable[[np.ndarray], bool], timeout_s: float = 60.0,
-             poll_s: float = 0.3) -> tuple[np.ndarray, bool]:
-    """Screenshot until ``condition(image)`` holds or ``timeout_s`` passes: ``(last image, held)``."""
+             poll_s: float = 0.3, stable: bool = False) -> tuple[np.ndarray, bool]:
+    """Screenshot until ``condition(image)`` holds or ``timeout_s`` passes: ``(last image, held)``.
+
+    ``stable`` also asks that the screenshot equal the one before it: the page has finished
+    drawing (a layout change redraws the scene over several frames, and a screenshot taken in
+    between shows a half-built or blank scene).
+    """
     end = time.monotonic() + timeout_s
+    prev = None
     while True:
         img = screenshot(page)
-        if condition(img):
+        if condition(img) and (not stable or (prev is not None and np.array_equal(img, prev))):
             return img, True
         if time.monotonic() > end:
             return img, False
+        prev = img
         page.wait_for_timeout(poll_s * 1000.0)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from exchange_fixtures import write_rollout
-from fluidmanip.viewer.browser import browser_unavailable, headless_page, particle_mask, scene_region, screenshot, wait_for
+from fluidmanip.viewer.browser import browser_unavailable, headless_page, particle_mask, scene_region, wait_for
 from fluidmanip.viewer.serve import running_viewer
 
 WHY = browser_unavailable()
@@ -28,15 +28,20 @@ def viewer(tmp_path_factory):
         yield app, page
 
 
-def _show(viewer, frame=None, layout=None):
-    """Set the viewer's state from the server and wait until the page shows it."""
+def _show(viewer, frame=None, layout=None, shows=None, timeout_s=60.0):
+    """Set the viewer's state from the server and wait until the page shows it, drawn and still.
+
+    ``shows(scene image) -> bool`` is what the finished picture must satisfy (default: some
+    particles); it and the stillness both guard against a screenshot of a half-drawn scene.
+    """
     app, page = viewer
-    before = scene_region(screenshot(page))
     if layout is not None:
         app.layout.value = layout
     if frame is not None:
         app.slider.value = frame
-    img, _ = wait_for(page, lambda im: (scene_region(im) != before).any(axis=-1).mean() > 1e-3, 20.0)
+    shows = shows or (lambda im: particle_mask(im).mean() > DRAWN)
+    img, ok = wait_for(page, lambda im: shows(scene_region(im)), timeout_s, stable=True)
+    assert ok, f"the page did not settle on frame={frame} layout={layout!r} within {timeout_s:.0f} s"
     return scene_region(img)
 
 
@@ -48,26 +53,30 @@ def test_particles_are_drawn_in_speed_colours(viewer):
     assert (img[~mask].min(axis=-1) > 240).mean() > 0.5
 
 
+def _mean_x(img):
+    return np.nonzero(particle_mask(img))[1].mean()
+
+
 def test_moving_the_slider_changes_the_picture(viewer):
     app, page = viewer
     img0 = _show(viewer, frame=0, layout="ground truth only")
     slider = page.get_by_role("slider").first  # the frame slider comes first in the panel
     slider.focus()
     page.keyboard.press("End")
-    changed = lambda im: (particle_mask(scene_region(im)) != particle_mask(img0)).mean() > 1e-3
-    img1, ok = wait_for(page, changed, 30.0)
-    assert ok and app.frame == app.frames - 1
     # the block drifts along +x, which the camera (looking along +y) shows as rightwards
-    x0 = np.nonzero(particle_mask(img0))[1].mean()
-    x1 = np.nonzero(particle_mask(scene_region(img1)))[1].mean()
-    assert x1 > x0 + 5
+    x0 = _mean_x(img0)
+    moved = lambda im: particle_mask(im).mean() > DRAWN and _mean_x(im) > x0 + 5
+    img1, ok = wait_for(page, lambda im: moved(scene_region(im)), 60.0, stable=True)
+    assert ok, f"the particles did not move right: mean x {x0:.1f} -> {_mean_x(scene_region(img1)):.1f} px"
+    assert app.frame == app.frames - 1
 
 
 def test_overlay_shows_truth_and_prediction_in_their_colours(viewer):
-    img = _show(viewer, frame=29, layout="overlay")
-    assert viewer[0].coloring.value == "source"
     from fluidmanip.viewer.colors import PREDICTION_RGB, TRUTH_RGB
 
-    px = img.reshape(-1, 3).astype(float)
-    for rgb in (TRUTH_RGB, PREDICTION_RGB):
-        assert (np.linalg.norm(px - rgb, axis=1) < 24).mean() > 5e-4, rgb
+    def both_colours(im):
+        px = im.reshape(-1, 3).astype(float)
+        return all((np.linalg.norm(px - rgb, axis=1) < 24).mean() > 5e-4 for rgb in (TRUTH_RGB, PREDICTION_RGB))
+
+    _show(viewer, frame=29, layout="overlay", shows=both_colours)
+    assert viewer[0].coloring.value == "source"
