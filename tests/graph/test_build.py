@@ -79,13 +79,18 @@ def test_closest_point_gradients_match_finite_differences(rng):
 
     base = loss(x, u)
     gx, gu = torch.autograd.grad(base, (x, u))
+    # Probe particles that have a liquid-object edge (to the cup and to the stick): elsewhere the
+    # gradient of the ol features is 0 and so is the finite difference, which checks nothing.
+    r, s, _ = build_graph(x.detach(), u.detach(), meshes, 1.5 * S, 2.4 * S).edges["ol"]
+    cup, stick = int(r[s == 0][0]), int(r[s == 1][0])
     eps = 1e-7
     checked = 0
-    for idx in [(5, 0, 0), (5, 3, 2), (5, 10, 1), (4, 7, 0)]:
+    for idx in [(5, cup, 0), (5, stick, 2), (5, cup, 1), (4, stick, 0)]:
         d = torch.zeros_like(x)
         d[idx] = eps
         fd = (loss(x + d, u) - loss(x - d, u)) / (2 * eps)
         torch.testing.assert_close(gx[idx], fd, atol=1e-5, rtol=1e-4)
+        assert abs(float(fd.detach())) > 1e-3  # the loss's weights make every probed gradient O(1)
         checked += 1
     for idx in [(5, 1, 0), (5, 1, 2), (5, 1, 4), (5, 1, 6), (4, 1, 3)]:
         d = torch.zeros_like(u)
