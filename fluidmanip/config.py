@@ -8,6 +8,7 @@ dataclasses are built recursively, and :func:`to_dict` gives back a plain dict t
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from pathlib import Path
@@ -18,6 +19,9 @@ import yaml
 from fluidmanip.errors import ConfigError
 
 T = TypeVar("T")
+
+# A decimal number in exponent notation, e.g. 5e-4, 1E+3, -2.e5 (not "nan" or "inf": those are spelled .nan / .inf).
+_YAML11_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
 
 def _convert(tp: Any, value: Any, where: str) -> Any:
@@ -61,6 +65,9 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         _, vt = typing.get_args(tp) or (Any, Any)
         return {k: _convert(vt, v, f"{where}.{k}") for k, v in value.items()}
     if tp is float:
+        if isinstance(value, str) and _YAML11_FLOAT.match(value.strip()):
+            # YAML 1.1 (PyYAML) reads 5e-4, with no dot in the mantissa, as a string; it means the number.
+            return float(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
         return float(value)
@@ -155,6 +162,8 @@ def load_yaml(cls: type[T], path: str | Path, overrides: dict | None = None) -> 
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of keys to values at the top level, got a {type(data).__name__}")
     return from_dict(cls, {**data, **(overrides or {})}, where=path.name)
 
 

@@ -19,3 +19,15 @@ class MeshError(FluidmanipError):
 
 class DataError(FluidmanipError):
     """A data file is missing, corrupt or not a fluidmanip file."""
+
+
+class NonFiniteError(FluidmanipError):
+    """A computation (a rollout, a training step, the ground truth) produced NaN or infinite values."""
+
+
+class NoSpaceError(FluidmanipError):
+    """The disk (or a quota, or the file-size limit) is full; nothing half-written was left behind."""
+
+
+class ResourceError(FluidmanipError):
+    """A request would need more memory (or particles) than this machine or the set limit allows."""

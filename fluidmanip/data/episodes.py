@@ -143,7 +143,10 @@ def read_meta(f: h5py.File) -> dict:
     meta = {k: f.attrs[k] for k in _ROOT_ATTRS if k in f.attrs}
     for k in ("solver", "generator"):
         if k in meta:
-            meta[k] = json.loads(_str(meta[k]))
+            try:
+                meta[k] = json.loads(_str(meta[k]))
+            except ValueError:
+                raise DataError(f"{f.filename}: root attribute {k!r} is not valid JSON") from None
     for k in ("format", "scene", "package_version"):
         if k in meta:
             meta[k] = _str(meta[k])
@@ -152,12 +155,53 @@ def read_meta(f: h5py.File) -> dict:
 
 def complete_episodes(f: h5py.File) -> list[str]:
     """Names of the episodes whose ``complete`` flag is set, sorted."""
-    if "episodes" not in f:
+    if not isinstance(f.get("episodes"), h5py.Group):
         return []
-    return sorted(n for n, g in f["episodes"].items() if bool(g.attrs.get("complete", False)))
+    return sorted(n for n, g in f["episodes"].items() if isinstance(g, h5py.Group) and bool(g.attrs.get("complete", False)))
 
 
-def read_episode(f: h5py.File, name: str) -> Episode:
+def _layout_problems(f: h5py.File, name: str) -> tuple[list[str], bool]:
+    """What is wrong with the layout of episode ``name`` (datasets, shapes, attributes, meshes), read without
+    its values, and whether it is so wrong (a dataset or object attribute missing, positions not ``[T, N, 3]``)
+    that its values cannot be checked."""
+    g = f["episodes"][name]
+    missing = [ds for ds in ("positions", "poses") if ds not in g or not isinstance(g[ds], h5py.Dataset)]
+    missing += [a for a in _OBJECT_ATTRS if a not in g.attrs]
+    if missing:
+        return [f"episode {name}: missing {', '.join(missing)}"], True
+    pos, poses = g["positions"], g["poses"]
+    if pos.ndim != 3 or pos.shape[2] != 3:
+        return [f"episode {name}: positions have shape {pos.shape}, expected [T, N, 3]"], True
+    problems = []
+    lengths = {a: len(np.atleast_1d(g.attrs[a])) for a in _OBJECT_ATTRS}
+    if len(set(lengths.values())) != 1:
+        problems.append(f"episode {name}: the object attributes disagree on the object count "
+                        f"({', '.join(f'{a} {n}' for a, n in lengths.items())})")
+    q = lengths["object_names"]
+    if poses.shape != (pos.shape[0], q, 7):
+        problems.append(f"episode {name}: poses have shape {poses.shape}, expected {(pos.shape[0], q, 7)} "
+                        f"(positions have {pos.shape[0]} frames, {q} objects are named)")
+    for attr, have in (("frames", pos.shape[0]), ("particles", pos.shape[1])):
+        if attr in g.attrs and int(g.attrs[attr]) != have:
+            problems.append(f"episode {name}: attribute {attr} = {int(g.attrs[attr])} but positions hold {have}")
+    if pos.shape[0] < 1 or pos.shape[1] < 1:
+        problems.append(f"episode {name}: positions have shape {pos.shape}: no frames or no particles")
+    meshes = f.get("meshes")
+    for m in np.atleast_1d(g.attrs["object_meshes"]):
+        key = _str(m)
+        if meshes is None or key not in meshes or "vertices" not in meshes[key] or "faces" not in meshes[key]:
+            problems.append(f"episode {name}: mesh {key!r} missing from /meshes")
+    return problems, False
+
+
+_OBJECT_ATTRS = ("object_names", "object_meshes", "object_kinematic", "object_plane")
+
+
+def read_episode(f: h5py.File, name: str, path: str | Path = "the file") -> Episode:
+    """Episode ``name`` of ``f``; a malformed layout or non-finite positions or poses raise :class:`DataError`."""
+    problems, _ = _layout_problems(f, name)
+    if problems:
+        raise DataError(f"{path}: {problems[0]}; run `fluidmanip inspect {path}`")
     g = f["episodes"][name]
     objects = tuple(
         ObjectInfo(_str(n), _str(m), bool(k), bool(p))
@@ -165,16 +209,47 @@ def read_episode(f: h5py.File, name: str) -> Episode:
     )
     meshes = {o.mesh: (f["meshes"][o.mesh]["vertices"][()], f["meshes"][o.mesh]["faces"][()]) for o in objects}
     attrs = {k: (_str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
-    return Episode(name, g["positions"][()], g["poses"][()], objects, meshes, attrs)
+    positions, poses = g["positions"][()], g["poses"][()]
+    for what, values in (("positions", positions), ("poses", poses)):
+        where = first_nonfinite(values)
+        if where is not None:
+            raise DataError(f"{path}: episode {name} has non-finite {what} (NaN or inf, first at frame {where}); "
+                            "regenerate it or drop the episode")
+    for key, (v, _) in meshes.items():
+        if not np.isfinite(v).all():
+            raise DataError(f"{path}: mesh {key!r} has non-finite vertices")
+    return Episode(name, positions, poses, objects, meshes, attrs)
+
+
+def first_nonfinite(values: np.ndarray) -> int | None:
+    """The first index along axis 0 of ``values`` holding a NaN or inf, or None when all are finite."""
+    ok = np.isfinite(values).reshape(len(values), -1).all(axis=1) if len(values) else np.ones(0, bool)
+    return None if ok.all() else int(np.argmin(ok))
 
 
 class EpisodeFile:
     """Read-only access: ``with EpisodeFile(path) as ef: ep = ef.load(ef.names[0])``."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, strict: bool = True):
+        """``strict``: a file lacking a root attribute or the meshes / episodes groups raises :class:`DataError`
+        (``False`` opens it anyway, for :func:`validate` to list what is wrong)."""
         self.path = Path(path)
         self.f = open_file(self.path)
-        self.meta = read_meta(self.f)
+        try:
+            self.meta = read_meta(self.f)
+            if strict:
+                lacking = [k for k in _ROOT_ATTRS if k not in self.meta] + \
+                    [f"/{g}" for g in ("meshes", "episodes") if not isinstance(self.f.get(g), h5py.Group)]
+                if lacking:
+                    raise DataError(f"{self.path} is a partial episode file: it lacks {', '.join(lacking)}; "
+                                    f"run `fluidmanip inspect {self.path}` and make it again")
+                for k in ("dt", "spacing"):
+                    value = np.asarray(self.meta[k], dtype=np.float64)
+                    if value.shape != () or not np.isfinite(value) or value <= 0:
+                        raise DataError(f"{self.path}: root attribute {k} = {self.meta[k]!r} is not a positive number")
+        except BaseException:
+            self.f.close()
+            raise
         self.names = complete_episodes(self.f)
 
     def __enter__(self):
@@ -190,49 +265,54 @@ class EpisodeFile:
         return len(self.names)
 
     def load(self, name: str | int) -> Episode:
-        if isinstance(name, int):
-            name = self.names[name]
+        """Episode by position in the file (int) or by name (str); raises :class:`DataError` when there is none."""
+        if isinstance(name, (int, np.integer)) and not isinstance(name, bool):
+            if not 0 <= name < len(self.names):
+                raise DataError(f"{self.path} has {len(self.names)} complete episode(s); episode position {int(name)} "
+                                f"is out of range (use 0 .. {len(self.names) - 1})" if self.names else
+                                f"{self.path} holds no complete episode")
+            name = self.names[int(name)]
         if name not in self.names:
             raise DataError(f"{self.path} has no complete episode {name!r}")
-        return read_episode(self.f, name)
+        return read_episode(self.f, name, self.path)
 
 
 def validate(path: str | Path, check_values: bool = True) -> tuple[dict, list[str]]:
     """Check a file against the schema; returns ``(summary, problems)`` (problems empty when valid)."""
     problems: list[str] = []
-    with EpisodeFile(path) as ef:
+    with EpisodeFile(path, strict=False) as ef:
         f, meta = ef.f, ef.meta
         for k in _ROOT_ATTRS:
             if k not in f.attrs:
                 problems.append(f"missing root attribute {k!r}")
+        if "episodes" not in f:
+            problems.append("missing group /episodes")
+        if "meshes" not in f:
+            problems.append("missing group /meshes")
         incomplete = sorted(set(f["episodes"]) - set(ef.names)) if "episodes" in f else []
         if incomplete:
             problems.append(f"{len(incomplete)} incomplete episode(s): {', '.join(incomplete[:5])}")
         counts, frames, objects = [], set(), set()
         for name in ef.names:
             g = f["episodes"][name]
-            for ds in ("positions", "poses"):
-                if ds not in g:
-                    problems.append(f"episode {name}: missing {ds}")
-            if problems and problems[-1].startswith(f"episode {name}"):
+            layout, fatal = _layout_problems(f, name)
+            problems += layout
+            if fatal:
                 continue
             pos, poses = g["positions"], g["poses"]
-            if pos.ndim != 3 or pos.shape[2] != 3:
-                problems.append(f"episode {name}: positions have shape {pos.shape}, expected [T, N, 3]")
-                continue
-            q = len(g.attrs.get("object_names", []))
-            if poses.shape != (pos.shape[0], q, 7):
-                problems.append(f"episode {name}: poses have shape {poses.shape}, expected {(pos.shape[0], q, 7)}")
-            for m in g.attrs.get("object_meshes", []):
-                if _str(m) not in f["meshes"]:
-                    problems.append(f"episode {name}: mesh {_str(m)!r} missing from /meshes")
             if check_values:
                 p = pos[()]
-                if not np.isfinite(p).all():
-                    problems.append(f"episode {name}: non-finite positions")
-                qn = np.linalg.norm(poses[()][..., 3:], axis=-1)
-                if np.abs(qn - 1).max() > 1e-4:
-                    problems.append(f"episode {name}: pose quaternions are not unit length")
+                where = first_nonfinite(p)
+                if where is not None:
+                    problems.append(f"episode {name}: non-finite positions (first at frame {where})")
+                pv = poses[()]
+                where = first_nonfinite(pv)
+                if where is not None:
+                    problems.append(f"episode {name}: non-finite poses (first at frame {where})")
+                elif pv.size:
+                    qn = np.linalg.norm(pv[..., 3:], axis=-1)
+                    if np.abs(qn - 1).max() > 1e-4:
+                        problems.append(f"episode {name}: pose quaternions are not unit length")
             counts.append(pos.shape[1])
             frames.add(pos.shape[0])
             objects.add(", ".join(f"{_str(n)}({'kinematic' if k else 'stationary'})"
@@ -244,7 +324,8 @@ def validate(path: str | Path, check_values: bool = True) -> tuple[dict, list[st
             "frames": sorted(frames),
             "particles": [int(min(counts)), int(max(counts))] if counts else [],
             "objects": sorted(objects),
-            "meshes": {k: int(f["meshes"][k]["vertices"].shape[0]) for k in f["meshes"]} if "meshes" in f else {},
+            "meshes": {k: int(f["meshes"][k]["vertices"].shape[0]) for k in f["meshes"]
+                       if "vertices" in f["meshes"][k]} if "meshes" in f else {},
             "dt": float(meta.get("dt", float("nan"))),
             "spacing": float(meta.get("spacing", float("nan"))),
             "package_version": meta.get("package_version"),

@@ -56,6 +56,10 @@ class FrameReader:
         block = self._cache.get(c)
         if block is None:
             block = np.asarray(self.dataset[c * self.chunk:(c + 1) * self.chunk], dtype=np.float32)
+            bad = E.first_nonfinite(block)
+            if bad is not None:
+                raise DataError(f"{self.dataset.file.filename}: {self.dataset.name} holds NaN or inf at frame "
+                                f"{c * self.chunk + bad}; run `fluidmanip inspect` on the file")
             self._cache[c] = block
             while len(self._cache) > self._keep:
                 self._cache.popitem(last=False)
@@ -177,6 +181,10 @@ class TrajectoryFile:
         for ds in ("positions", "poses") + (("predicted",) if self.is_rollout else ()):
             if ds not in g:
                 raise DataError(f"{self.path}: episode {name} has no {ds!r} dataset; run `fluidmanip inspect` on it")
+        lacking = [a for a in E._OBJECT_ATTRS if a not in g.attrs]
+        if lacking:
+            raise DataError(f"{self.path}: episode {name} lacks the attribute(s) {', '.join(lacking)}; "
+                            "run `fluidmanip inspect` on it")
         objects = tuple(
             E.ObjectInfo(E._str(n), E._str(m), bool(k), bool(p))
             for n, m, k, p in zip(g.attrs["object_names"], g.attrs["object_meshes"], g.attrs["object_kinematic"],
@@ -189,6 +197,9 @@ class TrajectoryFile:
             raise DataError(f"{self.path}: episode {name} names a mesh missing from /meshes ({exc})") from None
         attrs = {k: (E._str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
         poses = np.asarray(g["poses"][()], dtype=np.float64)
+        bad = E.first_nonfinite(poses)
+        if bad is not None:
+            raise DataError(f"{self.path}: episode {name} has non-finite poses (NaN or inf, first at frame {bad})")
         positions = g["positions"]
         predicted = g["predicted"] if self.is_rollout else None
         if positions.ndim != 3 or positions.shape[2] != 3 or poses.shape != (positions.shape[0], len(objects), 7):
