@@ -1,0 +1,108 @@
+"""Training windows and their random-walk input noise (`noisy_inputs`), and the loss value they give."""
+
+import numpy as np
+import pytest
+import torch
+
+from fluidmanip.data.episodes import EpisodeFile
+from fluidmanip.data.windows import EpisodeSet, Window, noisy_inputs
+from fluidmanip.graph.build import HISTORY
+from fluidmanip.integrator import acceleration, next_position
+
+N = 20000  # particles: 60000 noise samples per step, so a sample std is within 0.3 % (1 / sqrt(2n)) of the true one
+
+
+@pytest.fixture(scope="module")
+def window():
+    rng = np.random.default_rng(7)
+    base = rng.uniform(-0.05, 0.05, (N, 3))
+    vel = rng.normal(scale=1e-3, size=(HISTORY + 1, N, 3))
+    x = base + np.concatenate([np.zeros((1, N, 3)), vel.cumsum(0)])  # [H + 2, N, 3], a moving liquid
+    return Window(torch.tensor(x, dtype=torch.float64), torch.zeros((HISTORY + 1, 1, 7), dtype=torch.float64), None)
+
+
+def test_the_oldest_input_is_clean_and_the_target_frame_is_not_an_input(window):
+    x, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(0))
+    assert x.shape == (HISTORY + 1, N, 3)
+    torch.testing.assert_close(x[0], window.positions[0], rtol=0, atol=0)
+    assert not torch.allclose(x[1], window.positions[1])
+
+
+def test_noise_is_a_random_walk_whose_last_position_has_std_noise_std(window):
+    std = 1e-3
+    x, _ = noisy_inputs(window, std, torch.Generator().manual_seed(1))
+    noise = x - window.positions[:-1]
+    steps = noise[1:] - noise[:-1]  # velocity noise per step, [H, N, 3]
+    # Each step's velocity noise: std noise_std / sqrt(H), zero mean, independent of the other steps.
+    for s in steps:
+        assert float(s.std()) == pytest.approx(std / HISTORY**0.5, rel=0.02)
+        assert abs(float(s.mean())) < 0.02 * std
+    corr = np.corrcoef(steps.reshape(HISTORY, -1).numpy())
+    assert np.abs(corr - np.eye(HISTORY)).max() < 0.02
+    # So the last input position's noise (the walk's sum) has std noise_std, and so has the last velocity's
+    # noise relative to the oldest frame.
+    assert float(noise[-1].std()) == pytest.approx(std, rel=0.02)
+    assert float(noise[-2].std()) == pytest.approx(std * ((HISTORY - 1) / HISTORY) ** 0.5, rel=0.02)
+
+
+def test_integrating_the_target_lands_on_the_clean_next_position_plus_the_last_noise(window):
+    x, a = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(2))
+    last_noise = x[-1] - window.positions[-2]
+    landed = next_position(x[-1], x[-2], a)
+    torch.testing.assert_close(landed, window.positions[-1] + last_noise, rtol=0, atol=1e-12)
+    # That is not the clean target's acceleration: the model learns to undo the velocity noise.
+    clean = acceleration(window.positions[-1], window.positions[-2], window.positions[-3])
+    assert float((a - clean).abs().mean()) > 1e-4
+
+
+def test_no_noise_gives_the_data_and_its_exact_acceleration(window):
+    x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(x, window.positions[:-1], rtol=0, atol=0)
+    torch.testing.assert_close(a, acceleration(window.positions[-1], window.positions[-2], window.positions[-3]),
+                               rtol=0, atol=0)
+
+
+def test_the_same_generator_state_gives_the_same_noise(window):
+    a, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(4))
+    b, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(4))
+    c, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert not torch.equal(a, c)
+
+
+def test_a_window_is_frames_t_minus_h_to_t_plus_one(tiny_dataset):
+    episodes = EpisodeSet([str(tiny_dataset)])
+    with EpisodeFile(tiny_dataset) as ef:
+        ep = ef.load(1)
+    t = 11
+    w = episodes.window(1, t)
+    np.testing.assert_array_equal(w.positions.numpy(), ep.positions[t - HISTORY:t + 2])
+    np.testing.assert_array_equal(w.poses.numpy(), ep.poses[t - HISTORY + 1:t + 2].astype(np.float32))
+    rng = np.random.default_rng(0)
+    frames = {episodes.sample(rng)[1] for _ in range(300)}
+    assert min(frames) == HISTORY and max(frames) == episodes.frames(0) - 2  # every window has its target frame
+
+
+def test_loss_is_the_squared_error_of_normalized_accelerations(tiny_dataset):
+    """A network that answers 0 has the mean squared normalized target acceleration as its loss."""
+    from fluidmanip.models.mlp import Normalizer
+    from fluidmanip.simulator import GraphSettings
+    from fluidmanip.training.train import batch_loss
+
+    class Zero(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.target = Normalizer(3)
+            self.target.set(torch.tensor([1e-5, -2e-5, 3e-5]), torch.tensor([2e-4, 3e-4, 5e-4]))
+
+        def forward(self, g):
+            return torch.zeros((g.num_liquid, 3))
+
+    episodes = EpisodeSet([str(tiny_dataset)])
+    model = Zero()
+    windows = [(0, 7), (1, 12)]
+    loss = batch_loss(model, episodes, GraphSettings(0.0108, 0.0144), 0.0, windows, torch.Generator())
+    targets = torch.cat([acceleration(*[episodes.positions[i][t + 1 - k] for k in range(3)]) for i, t in windows])
+    expected = torch.mean(((targets - model.target.mean) / model.target.std) ** 2)
+    torch.testing.assert_close(loss, expected, rtol=1e-6, atol=0)
+    assert float(loss) > 1.0  # far from the zero answer: the test sees the targets
