@@ -16,6 +16,7 @@ predictors (:mod:`fluidmanip.trivial.predictors`) get the same copied frames and
 
 from __future__ import annotations
 
+import os
 import time
 from enum import Enum
 from pathlib import Path
@@ -24,10 +25,11 @@ import h5py
 import numpy as np
 import torch
 
-from fluidmanip.atomic import atomic_file
+from fluidmanip.atomic import atomic_file, remove_stale_temporaries, require_space
 from fluidmanip.data import episodes as E
+from fluidmanip.errors import ConfigError, DataError, NonFiniteError
 from fluidmanip.graph.build import HISTORY
-from fluidmanip.state import EpisodeSimulator
+from fluidmanip.state import EpisodeSimulator, simulate_frames
 
 ROLLOUT_FORMAT = "fluidmanip.rollouts"
 
@@ -47,16 +49,8 @@ def predictor_kind(attrs) -> PredictorKind:
 
 
 def simulate_scene(sim, scene, frames: int | None = None) -> np.ndarray:
-    """Positions ``[T, N, 3]`` of ``scene`` under any simulator of the contract (ground truth or learned):
-    ``init(scene)``, then ``step`` with each next frame's poses as controls."""
-    frames = min(frames or scene.frames, scene.frames)
-    state = sim.init(scene)
-    out = np.empty((frames, len(scene.particles), 3), dtype=np.float32)
-    out[0] = np.asarray(torch.as_tensor(state.positions).detach().cpu())
-    for t in range(1, frames):
-        state = sim.step(state, scene.poses[t])
-        out[t] = np.asarray(torch.as_tensor(state.positions).detach().cpu())
-    return out
+    """Positions ``[T, N, 3]`` of ``scene`` under any simulator of the contract (:func:`fluidmanip.state.simulate_frames`)."""
+    return simulate_frames(sim, scene, frames)
 
 
 @torch.no_grad()
@@ -64,9 +58,11 @@ def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fra
             progress: bool = False) -> tuple[np.ndarray, float]:
     """Predicted positions ``[T, N, 3]`` (the first H + 1 frames copied from ``positions``) and ms per step.
 
-    ``sim`` must already hold the episode's meshes (``sim.set_meshes``).
+    ``sim`` must already hold the episode's meshes (``sim.set_meshes``). ``frames`` (at least 1; None: all)
+    caps the length at the episode's. A prediction that turns NaN or inf raises :class:`NonFiniteError`
+    naming the frame and how many particles, rather than carrying on with it.
     """
-    frames = min(frames or len(positions), len(positions))
+    frames = _frames(frames, len(positions))
     hist = torch.as_tensor(positions[:HISTORY + 1], dtype=torch.float32, device=sim.device)
     state = sim.init_from(hist, torch.as_tensor(poses[1:HISTORY + 1], dtype=torch.float32, device=sim.device), HISTORY)
     out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
@@ -80,6 +76,7 @@ def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fra
     for t in steps:
         state = sim.step(state, poses[t])
         out[t] = state.positions.cpu().numpy()
+        _check_finite(out[t], t)
     if sim.device.type == "cuda":
         torch.cuda.synchronize()
     ms = 1000.0 * (time.perf_counter() - t0) / max(frames - HISTORY - 1, 1)
@@ -92,7 +89,7 @@ def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fr
 
     ``sim`` must already hold the episode's meshes.
     """
-    frames = min(frames or len(positions), len(positions))
+    frames = _frames(frames, len(positions))
     out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
     out[:HISTORY + 1] = positions[:HISTORY + 1]
     with torch.no_grad():
@@ -100,7 +97,54 @@ def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fr
             hist = torch.as_tensor(positions[t - HISTORY - 1:t], dtype=sim.dtype, device=sim.device)
             state = sim.init_from(hist, torch.as_tensor(poses[t - HISTORY:t], dtype=sim.dtype, device=sim.device), t - 1)
             out[t] = sim.step(state, poses[t]).positions.cpu().numpy()
+            _check_finite(out[t], t)
     return out
+
+
+def _frames(frames: int | None, available: int) -> int:
+    if frames is None:
+        return available
+    if frames < 1:
+        raise ConfigError(f"frames must be at least 1, got {frames}")
+    return min(frames, available)
+
+
+def _check_finite(x: np.ndarray, t: int) -> None:
+    bad = ~np.isfinite(x).all(axis=-1)
+    if bad.any():
+        raise NonFiniteError(f"the prediction became non-finite at frame {t}: {int(bad.sum())} of {len(x)} particles "
+                             "are NaN or inf; nothing was written (the model diverged: try --project-crossings, "
+                             "fewer --frames or another checkpoint)")
+
+
+def _is_rollout_file(path: Path) -> bool:
+    try:
+        with h5py.File(path, "r") as f:
+            return E._str(f.attrs.get("format", "")) == ROLLOUT_FORMAT
+    except OSError:
+        return False
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether paths ``a`` and ``b`` name one file (through links too)."""
+    a, b = Path(a), Path(b)
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
+
+
+def check_output(out: str | Path, data: str | Path, checkpoint: str | Path | None = None) -> None:
+    """Refuse an ``out`` that would destroy an input: the data file, the checkpoint, or any existing file
+    that is not a rollout file (a rollout file is replaced, as rerunning a rollout should)."""
+    out = Path(out)
+    for what, other in (("--data", data), ("--checkpoint", checkpoint)):
+        if other and same_file(out, other):
+            raise DataError(f"--out {out} is the {what} file; writing there would destroy it: choose another --out")
+    if out.is_dir():
+        raise DataError(f"--out {out} is a folder; give a file name such as {out / 'rollouts.h5'}")
+    if out.exists() and not _is_rollout_file(out):
+        raise DataError(f"--out {out} exists and is not a rollout file; rollout replaces only its own outputs: "
+                        "choose another --out or remove it")
 
 
 def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
@@ -109,15 +153,24 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
     """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically.
 
     ``teacher_forced``: write one-step predictions from the true states (:func:`one_step`) instead of a rollout.
-    ``kind``: what ``sim`` is (stored with every episode).
+    ``kind``: what ``sim`` is (stored with every episode). ``episodes``: positions in the file, each in range.
+
+    Raises :class:`DataError` before anything is written when ``out`` would replace ``data``, ``checkpoint`` or a
+    file that is not a rollout file, when an episode position is out of range or ``data`` holds no complete
+    episode, or when the disk cannot hold the result; a prediction that turns non-finite leaves ``out`` untouched.
     """
+    check_output(out, data, checkpoint or None)
+    with E.EpisodeFile(data) as ef:
+        names = _selected(ef, episodes)
+        size = sum(2 * ef.f["episodes"][n]["positions"].size * 4 + ef.f["episodes"][n]["poses"].size * 8 for n in names)
+    remove_stale_temporaries(out)
+    require_space(out, size + (1 << 20), "rollout file")
     with atomic_file(out) as tmp:
         with E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
             meta = ef.meta
             E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
             f.attrs["format"] = ROLLOUT_FORMAT
             f.attrs["source"] = str(data)
-            names = ef.names if episodes is None else [ef.names[i] for i in episodes if i < len(ef.names)]
             bar = None
             if progress:
                 from tqdm import tqdm
@@ -141,7 +194,23 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
                 g.attrs["ms_per_step"] = ms
                 g.attrs["teacher_forced"] = teacher_forced
                 g.attrs["kind"] = PredictorKind(kind).value
+            # A full disk surfaces here as an exception, while every HDF5 object is still open.
+            f.flush()
     return Path(out)
+
+
+def _selected(ef: E.EpisodeFile, episodes: list[int] | None) -> list[str]:
+    if not ef.names:
+        raise DataError(f"{ef.path} holds no complete episode; nothing to roll out")
+    if episodes is None:
+        return list(ef.names)
+    if not episodes:
+        raise ConfigError("--episodes lists no episode; leave it out to roll out all")
+    bad = [i for i in episodes if not 0 <= i < len(ef.names)]
+    if bad:
+        raise DataError(f"{ef.path} has {len(ef.names)} complete episode(s); episode position(s) "
+                        f"{', '.join(map(str, bad))} are out of range (use 0 .. {len(ef.names) - 1})")
+    return [ef.names[i] for i in episodes]
 
 
 def open_rollouts(path: str | Path) -> h5py.File:

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from fluidmanip.graph.build import HISTORY, SceneMeshes, build_graph
+from fluidmanip.groundtruth.settling import settle
 from fluidmanip.integrator import next_position
 from fluidmanip.scenes.scene import Scene
 from fluidmanip.state import State
@@ -100,18 +101,35 @@ class LearnedSimulator:
         self.dtype = next(model.parameters(), torch.zeros(())).dtype if hasattr(model, "parameters") else torch.float32
         self.meshes: SceneMeshes | None = None
 
+    @classmethod
+    def from_checkpoint(cls, path, device: str | torch.device = "cpu", **overrides) -> "LearnedSimulator":
+        """The simulator of a checkpoint written by ``fluidmanip train``; ``overrides`` replace graph settings
+        (``crossing_offset=0.0`` gives the raw network without the crossing projection)."""
+        from fluidmanip.checkpoint import simulator_from_checkpoint  # checkpoint builds on this module
+
+        return simulator_from_checkpoint(path, device, **overrides)[0]
+
     def set_meshes(self, meshes: list[tuple[np.ndarray, np.ndarray]], kinematic, planes=None) -> None:
         """Use these objects (``(vertices, faces)`` per object, body frame) from now on."""
         self.meshes = prepare_meshes(self.settings, SceneMeshes.from_arrays(meshes, kinematic, device=self.device, planes=planes,
                                                                             dtype=self.dtype))
 
     def init(self, scene: Scene) -> State:
-        """Frame 0 from the scene's initial particles, at rest (a zero-velocity history)."""
+        """Frame 0 of ``scene``, the same as the ground truth's: a scene that still needs settling is settled by
+        the shared step (:func:`fluidmanip.groundtruth.settling.settle`, default solver settings). The history
+        before it moves at the frame-0 velocities (at rest when the scene has none)."""
+        scene = settle(scene)
         self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects],
                         [o.plane for o in scene.objects])
         x = torch.as_tensor(np.asarray(scene.particles), dtype=self.dtype, device=self.device)
         u = torch.as_tensor(np.asarray(scene.poses[0]), dtype=self.dtype, device=self.device)
-        return self.init_from(x.expand(HISTORY + 1, *x.shape), u.expand(HISTORY, *u.shape))
+        if scene.velocities is None:
+            hist = x.expand(HISTORY + 1, *x.shape)
+        else:
+            step = torch.as_tensor(np.asarray(scene.velocities), dtype=self.dtype, device=self.device) * scene.dt
+            back = torch.arange(HISTORY, -1, -1, dtype=self.dtype, device=self.device)  # frames before 0, oldest first
+            hist = x[None] - back[:, None, None] * step[None]
+        return self.init_from(hist, u.expand(HISTORY, *u.shape))
 
     def init_from(self, positions: torch.Tensor, poses: torch.Tensor, frame: int = 0) -> State:
         """A state from known history: positions ``[H + 1, N, 3]`` (frames t-H .. t), poses ``[H, Q, 7]`` (t-H+1 .. t)."""

@@ -38,11 +38,42 @@ class State:
 
 
 class Simulator(Protocol):
+    """What every simulator offers: the ground truth, the learned simulator, the trivial predictors.
+
+    For the same scene all start from the same frame 0: a scene with ``settle_frames > 0`` is settled
+    by the one shared step (:func:`fluidmanip.groundtruth.settling.settle`), never by one simulator alone.
+    """
+
     def init(self, scene: Scene) -> State:
         """Prepare for ``scene`` and return its frame-0 state."""
 
     def step(self, state: State, controls: np.ndarray) -> State:
         """Advance one frame; ``controls`` are the objects' poses ``[Q, 7]`` at the next frame."""
+
+
+def _numpy(x) -> np.ndarray:
+    """A state's array as numpy (torch tensors are detached and brought to the CPU)."""
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x)
+
+
+def simulate_frames(sim: Simulator, scene: Scene, frames: int | None = None, progress: bool = False) -> np.ndarray:
+    """Positions ``[T, N, 3]`` float32 of ``scene`` under ``sim``: ``init(scene)``, then ``step`` with each next
+    frame's poses as controls; ``T`` is ``frames`` (at most the scene's) or all of the scene's frames."""
+    frames = scene.frames if frames is None else min(int(frames), scene.frames)
+    state = sim.init(scene)
+    out = np.empty((frames, len(scene.particles), 3), dtype=np.float32)
+    out[0] = _numpy(state.positions)
+    steps = range(1, frames)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc=scene.name, unit="frame", leave=False)
+    for t in steps:
+        state = sim.step(state, scene.poses[t])
+        out[t] = _numpy(state.positions)
+    return out
 
 
 class EpisodeSimulator(Simulator, Protocol):

@@ -48,6 +48,7 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.graph.build import HISTORY
     from fluidmanip.groundtruth.params import PBFParams
+    from fluidmanip.groundtruth.settling import settle
     from fluidmanip.groundtruth.solver import PBFSolver, simulate
     from fluidmanip.viz.render import plot_curves
 
@@ -62,7 +63,8 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
     cavity = cavity_volume(cup)
     fill_fn = lambda x: fill_fraction(cup, scene.poses[0, cup_i], x, spacing, cavity)  # noqa: E731
     gt = PBFSolver(params)
-    state = gt.init(scene)  # the liquid settled in the upright jug
+    scene = settle(scene, solver=gt)  # the liquid settled in the upright jug: frame 0 of both simulators
+    state = gt.init(scene)
     sim.init(scene)
     x0 = torch.as_tensor(state.positions, dtype=sim.dtype)
     task = PourTask(jug=jug_i, cup=cup_i, axis=tuple(geo["axis"]), pivot=tuple(geo["pivot"]), target=tuple(geo["pivot"]), fill=target)

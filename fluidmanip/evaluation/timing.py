@@ -37,7 +37,7 @@ def measure(model_name: str, particles: int, latent: int, steps: int, device: st
     settings = GraphSettings(1.5 * spacing, 2.4 * spacing, **get_variant(model_name).graph)
     model = build_model(model_name, latent=latent, steps=steps, split_first_layer=split).to(device).eval()
     sim = LearnedSimulator(model, settings, device)
-    sim.init(sc)
+    sim.set_meshes([(o.vertices, o.faces) for o in sc.objects], [o.kinematic for o in sc.objects], [o.plane for o in sc.objects])
     x = torch.as_tensor(sc.particles, device=device)
     u = torch.as_tensor(sc.poses, dtype=torch.float32, device=device)
     hist = x.expand(HISTORY + 1, *x.shape)

@@ -20,7 +20,7 @@ from fluidmanip.geometry.query import BodyMesh, pose_to_transform
 from fluidmanip.groundtruth import kernels as K
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.scenes.scene import Scene
-from fluidmanip.state import State
+from fluidmanip.state import State, simulate_frames
 
 _WALL_SAMPLES = 64
 SETTLE_DAMPING = 0.5  # velocity kept per damped settling frame
@@ -144,9 +144,10 @@ class PBFSolver:
         n = len(scene.particles)
         self._allocate(n, len(scene.objects))
         pose0 = np.asarray(scene.poses[0], dtype=np.float64)
+        v0 = np.zeros((n, 3), np.float32) if scene.velocities is None else np.asarray(scene.velocities, np.float32)
         state = State(
             positions=np.asarray(scene.particles, dtype=np.float32),
-            velocities=np.zeros((n, 3), dtype=np.float32),
+            velocities=v0,
             poses=pose0,
             frame=0,
         )
@@ -293,16 +294,4 @@ class PBFSolver:
 
 def simulate(scene: Scene, params: PBFParams | None = None, device: str = "cpu", progress: bool = False) -> np.ndarray:
     """Run ``scene`` through the ground truth; returns positions ``[T, N, 3]`` float32 (frame 0 included)."""
-    solver = PBFSolver(params, device)
-    state = solver.init(scene)
-    out = np.empty((scene.frames, len(scene.particles), 3), dtype=np.float32)
-    out[0] = state.positions
-    frames = range(1, scene.frames)
-    if progress:
-        from tqdm import tqdm
-
-        frames = tqdm(frames, desc=scene.name, unit="frame", leave=False)
-    for t in frames:
-        state = solver.step(state, scene.poses[t])
-        out[t] = state.positions
-    return out
+    return simulate_frames(PBFSolver(params, device), scene, progress=progress)

@@ -54,11 +54,14 @@ class Scene:
         name: scene family (``"rotation"``, ``"stirring"``, ...).
         objects: the ``Q`` rigid bodies.
         poses: ``[T, Q, 7]`` world poses per frame (``T`` frames including frame 0).
-        particles: ``[N, 3]`` world positions of the liquid before settling.
+        particles: ``[N, 3]`` world positions of the liquid at frame 0, or before settling when
+            ``settle_frames > 0``.
         dt: seconds per frame.
         settle_frames: damped frames simulated at the frame-0 poses before frame 0 is recorded (the ground
-            truth then runs undamped until the kinetic energy stops falling; 0 starts as seeded).
+            truth then runs undamped until the kinetic energy stops falling; 0 starts as given).
+            :func:`fluidmanip.groundtruth.settling.settle` does it once for every simulator.
         info: free-form facts about the episode (seed, motion parameters), stored in files.
+        velocities: ``[N, 3]`` particle velocities at frame 0 (m/s, world frame); None: at rest.
     """
 
     name: str
@@ -68,9 +71,13 @@ class Scene:
     dt: float = 1.0 / 60.0
     settle_frames: int = 40
     info: dict = field(default_factory=dict)
+    velocities: np.ndarray | None = None
 
     def __post_init__(self):
         q = len(self.objects)
+        if self.velocities is not None and np.shape(self.velocities) != np.shape(self.particles):
+            raise ValueError(f"velocities must have the particles' shape {np.shape(self.particles)}, "
+                             f"got {np.shape(self.velocities)}")
         if self.poses.ndim != 3 or self.poses.shape[1:] != (q, 7):
             raise ValueError(f"poses must be [T, {q}, 7], got {self.poses.shape}")
         names = [o.name for o in self.objects]

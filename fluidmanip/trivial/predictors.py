@@ -25,6 +25,7 @@ import torch
 from scipy.spatial import ConvexHull, QhullError
 
 from fluidmanip.geometry import pose as P
+from fluidmanip.groundtruth.settling import settle
 from fluidmanip.integrator import next_position
 from fluidmanip.scenes.scene import Scene
 from fluidmanip.state import State
@@ -59,7 +60,8 @@ class TrivialPredictor:
         self.planes = [bool(p) for p in planes] if planes is not None else [False] * len(meshes)
 
     def init(self, scene: Scene) -> State:
-        """Frame 0 of ``scene``: its initial particles at rest, its frame-0 poses."""
+        """Frame 0 of ``scene`` (settled by the shared step when it needs it): its particles at rest, its frame-0 poses."""
+        scene = settle(scene)
         self.set_meshes([(o.vertices, o.faces) for o in scene.objects], [o.kinematic for o in scene.objects],
                         [o.plane for o in scene.objects])
         x = torch.as_tensor(np.asarray(scene.particles), dtype=self.dtype)

@@ -66,25 +66,58 @@ def test_train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
     torch.set_num_threads(1)
     monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
     try:
-        _train_resume_rollout_evaluate(tiny_dataset, tmp_path)
+        _train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch)
     finally:
         monkeypatch.undo()
         torch.set_num_threads(threads)
 
 
-def _train_resume_rollout_evaluate(tiny_dataset, tmp_path):
+def _counting_optimizer_steps(monkeypatch) -> list:
+    """Record every Adam step taken from now on (one entry per call)."""
+    calls = []
+    real = torch.optim.Adam.step
+
+    def step(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", step)
+    return calls
+
+
+def _train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
+    calls = _counting_optimizer_steps(monkeypatch)
     cfg_a = small_config(tiny_dataset, tmp_path / "a")
     a = train(cfg_a, progress=False)
-    assert a.step == 8
-    # The same run stopped after 4 steps and resumed ends bit-identical to the uninterrupted one.
+    assert a.step == 8 and len(calls) == 8
+    # The same run stopped after 4 steps and resumed: the resumed run takes the remaining 4 steps only (a run that
+    # ignored the checkpoint and started again with the same seed would end with the same weights, in 8 steps).
     cfg_b = small_config(tiny_dataset, tmp_path / "b")
-    assert train(cfg_b, progress=False, stop_after=4).step == 4
+    calls.clear()
+    assert train(cfg_b, progress=False, stop_after=4).step == 4 and len(calls) == 4
     assert C.load(tmp_path / "b" / "checkpoint.pt")["step"] == 4
+    calls.clear()
     b = train(cfg_b, resume=True, progress=False)
-    assert b.step == 8
+    assert b.step == 8 and len(calls) == 4
+    # ... and ends bit-identical to the uninterrupted one: weights, optimizer moments and step counts, learning
+    # rate, and both random generators (numpy for the windows, torch for the noise).
     ck_a, ck_b = C.load(a.checkpoint), C.load(b.checkpoint)
+    assert ck_a["step"] == ck_b["step"] == 8
     for k in ck_a["model"]:
         assert torch.equal(ck_a["model"][k], ck_b["model"][k]), k
+    oa, ob = ck_a["optimizer"], ck_b["optimizer"]
+    assert oa["param_groups"] == ob["param_groups"] and oa["state"].keys() == ob["state"].keys()
+    for i in oa["state"]:
+        assert oa["state"][i].keys() == ob["state"][i].keys()
+        for k in oa["state"][i]:
+            assert torch.equal(torch.as_tensor(oa["state"][i][k]), torch.as_tensor(ob["state"][i][k])), (i, k)
+    assert float(oa["state"][0]["step"]) == 8
+    assert ck_a["rng"][0]["numpy"] == ck_b["rng"][0]["numpy"]
+    assert torch.equal(ck_a["rng"][0]["torch"], ck_b["rng"][0]["torch"])
+    # The generators did advance: a fresh run's states differ from those after 8 steps.
+    fresh_np = np.random.default_rng([cfg_a.seed, 0]).bit_generator.state
+    assert ck_a["rng"][0]["numpy"] != fresh_np
+    assert not torch.equal(ck_a["rng"][0]["torch"], torch.Generator().manual_seed(cfg_a.seed * 1000).get_state())
     assert ck_a["config"]["latent"] == 16 and ck_a["graph"]["r_liquid"] == pytest.approx(1.8 * 0.006)
     assert (tmp_path / "a" / "config.yaml").exists() and any((tmp_path / "a" / "tensorboard").iterdir())
     # Rollout and evaluation from the command line.
@@ -101,7 +134,7 @@ def _train_resume_rollout_evaluate(tiny_dataset, tmp_path):
     assert len(result["episodes"][0]["chamfer_curve_mm"]) == 30
     assert result["episodes"][0]["chamfer_curve_mm"][0] == 0.0
     assert (tmp_path / "report" / "roll.png").stat().st_size > 1000
-    assert 0.0 <= result["episodes"][0]["leak_fraction_ground_truth"] <= 0.01
+    assert result["episodes"][0]["leak_fraction_ground_truth"] == 0.0  # the ground truth never leaks
 
 
 def test_checkpoint_errors(tmp_path):
@@ -164,5 +197,5 @@ def test_both_simulators_share_the_contract(tiny_dataset):
                                                                                                      mesh_nodes=False)),
                              scene, frames=8)
     assert gt.shape == learned.shape == (8, len(scene.particles), 3)
-    np.testing.assert_allclose(learned[0], scene.particles)
+    np.testing.assert_array_equal(learned[0], gt[0])  # the same frame 0: the scene is settled once, for both
     assert np.isfinite(learned).all()

@@ -1,0 +1,73 @@
+"""The Python API (`import fluidmanip as fm`): one contract for both simulators, the same frame 0, and the
+README's example run as written."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fluidmanip as fm
+from fluidmanip.data.episodes import EpisodeFile
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tiny_scene_file(tiny_dataset) -> Path:
+    (path,) = Path(tiny_dataset).parent.glob("*.yaml")
+    return path
+
+
+def test_top_level_names():
+    for name in ("scene", "GroundTruth", "LearnedSimulator", "simulate", "load_episodes", "chamfer"):
+        assert callable(getattr(fm, name)), name
+    assert hasattr(fm.LearnedSimulator, "from_checkpoint")
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        fm.simulat  # noqa: B018
+
+
+def test_scene_and_ground_truth_reproduce_a_generated_episode(tiny_dataset):
+    """fm.scene settles once (the shared step); fm.GroundTruth then runs bit for bit what `generate` stored for the
+    same scene file, seed and episode, which settled inside the solver instead."""
+    with EpisodeFile(tiny_dataset) as ef:
+        stored = ef.load(1).positions
+    scene = fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=1)
+    assert scene.settle_frames == 0 and scene.velocities is not None
+    np.testing.assert_array_equal(fm.simulate(fm.GroundTruth(), scene), stored)
+    # settling twice changes nothing
+    assert fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=1).particles.tobytes() == scene.particles.tobytes()
+
+
+def test_both_simulators_start_from_the_same_frame_0(tiny_dataset):
+    """A scene that still needs settling: the learned simulator gets the ground truth's frame 0, not the seeded liquid."""
+    from fluidmanip.models.registry import build_model
+    from fluidmanip.simulator import GraphSettings
+
+    seeded = fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=0, frames=8, settle_liquid=False)
+    assert seeded.settle_frames > 0
+    truth = fm.simulate(fm.GroundTruth(), seeded)
+    model = fm.LearnedSimulator(build_model("ablated", latent=8, steps=1), GraphSettings(0.009, 0.0144, mesh_nodes=False))
+    learned = fm.simulate(model, seeded, frames=3)
+    assert truth.shape == (8, len(seeded.particles), 3) and learned.shape == (3, len(seeded.particles), 3)
+    np.testing.assert_array_equal(learned[0], truth[0])
+    assert np.abs(truth[0] - seeded.particles).max() > 1e-4  # settling moved the liquid: the check above has teeth
+
+
+def test_load_episodes(tiny_dataset):
+    eps = fm.load_episodes(tiny_dataset)
+    with EpisodeFile(tiny_dataset) as ef:
+        assert [e.name for e in eps] == ef.names
+        np.testing.assert_array_equal(eps[1].poses, ef.load(1).poses)
+
+
+def _readme_example() -> str:
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Python API"):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+@pytest.mark.slow
+def test_readme_python_api_example_runs_as_written(monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)
+    exec(compile(_readme_example(), "README.md", "exec"), {})
+    assert "Chamfer" in capsys.readouterr().out
