@@ -10,12 +10,15 @@ Convention (used everywhere in fluidmanip, files included):
   ``apply(compose(a, b), x) == apply(a, apply(b, x))``.
 * Angular velocities are world-frame vectors in rad/s.
 
-All functions broadcast over leading dimensions and work on numpy arrays.
+All functions broadcast over leading dimensions and work on numpy arrays. Matrix conversions are
+scipy's ``Rotation`` (the same scalar-last order); the functions that build the catalog's motions are
+written out here so generated poses stay bit for bit what they were, and are tested against scipy.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
@@ -82,38 +85,13 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix ``[..., 3, 3]`` of a unit quaternion ``[..., 4]``."""
     q = np.asarray(q, dtype=np.float64)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion of a rotation matrix ``[..., 3, 3]`` (Shepperd's method, stable for all angles)."""
+    """Unit quaternion ``[..., 4]`` (non-negative scalar part) of a rotation matrix ``[..., 3, 3]``."""
     m = np.asarray(m, dtype=np.float64)
-    flat = m.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i, r in enumerate(flat):
-        tr = np.trace(r)
-        if tr > 0:
-            s = 2.0 * np.sqrt(tr + 1.0)
-            out[i] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
-        else:
-            k = int(np.argmax(np.diag(r)))
-            j, l = (k + 1) % 3, (k + 2) % 3
-            s = 2.0 * np.sqrt(1.0 + r[k, k] - r[j, j] - r[l, l])
-            v = np.empty(4)
-            v[k] = 0.25 * s
-            v[j] = (r[j, k] + r[k, j]) / s
-            v[l] = (r[l, k] + r[k, l]) / s
-            v[3] = (r[l, j] - r[j, l]) / s
-            out[i] = v
-    return quat_normalize(out.reshape(m.shape[:-2] + (4,)))
+    return quat_normalize(Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(m.shape[:-2] + (4,)))
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

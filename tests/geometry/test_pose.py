@@ -62,3 +62,58 @@ def test_point_velocity_matches_finite_difference(rng):
     x0 = P.apply(p, x_body)
     x1 = P.apply(P.integrate(p, v, w, dt), x_body)
     np.testing.assert_allclose((x1 - x0) / dt, P.point_velocity(v, w, p[:3], x0), atol=1e-4)
+
+
+def _random_quats(rng, n=64):
+    from fluidmanip.geometry import pose as P
+
+    return P.quat_normalize(rng.normal(size=(n, 4)))
+
+
+def test_numpy_pose_math_agrees_with_scipy(rng):
+    from scipy.spatial.transform import Rotation
+
+    from fluidmanip.geometry import pose as P
+
+    q, r = _random_quats(rng), _random_quats(rng)
+    v = rng.normal(size=(64, 3))
+    R = Rotation.from_quat(q)
+    np.testing.assert_allclose(P.quat_rotate(q, v), R.apply(v), atol=1e-12)
+    np.testing.assert_allclose(P.quat_to_matrix(q), R.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(P.quat_from_matrix(R.as_matrix()), q, atol=1e-12)  # both canonical: w >= 0
+    np.testing.assert_allclose(P.quat_mul(q, r), P.quat_normalize((R * Rotation.from_quat(r)).as_quat()) *
+                               np.sign(P.quat_mul(q, r)[:, 3:4]), atol=1e-12)
+    rv = rng.normal(size=(64, 3))
+    np.testing.assert_allclose(P.quat_from_rotvec(rv), P.quat_normalize(Rotation.from_rotvec(rv).as_quat()) *
+                               np.sign(P.quat_from_rotvec(rv)[:, 3:4]), atol=1e-12)
+    np.testing.assert_allclose(P.quat_to_rotvec(q), Rotation.from_quat(q).as_rotvec(), atol=1e-9)
+    from scipy.spatial.transform import Slerp
+
+    for t in (0.0, 0.3, 1.0):
+        ref = np.array([Slerp([0.0, 1.0], Rotation.from_quat([a, b if a @ b >= 0 else -b]))([t]).as_quat()[0]
+                        for a, b in zip(q[:8], r[:8])])
+        np.testing.assert_allclose(P.slerp(q[:8], r[:8], t), P.quat_normalize(ref), atol=1e-9)
+
+
+def test_torch_pose_math_agrees_with_scipy(rng):
+    import torch
+    from scipy.spatial.transform import Rotation
+
+    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import torch_pose as TP
+
+    q, r = _random_quats(rng), _random_quats(rng)
+    v = rng.normal(size=(64, 3))
+    pos = rng.normal(size=(64, 3))
+    pose = np.concatenate([pos, q], -1)
+    T = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
+    R = Rotation.from_quat(q)
+    np.testing.assert_allclose(TP.quat_rotate(T(q), T(v)).numpy(), R.apply(v), atol=1e-12)
+    np.testing.assert_allclose(TP.apply(T(pose), T(v)).numpy(), R.apply(v) + pos, atol=1e-12)
+    np.testing.assert_allclose(TP.apply_inverse(T(pose), T(v)).numpy(), R.inv().apply(v - pos), atol=1e-12)
+    prod = TP.quat_mul(T(q), T(r)).numpy()
+    np.testing.assert_allclose(prod * np.sign(prod[:, 3:4]), P.quat_normalize((R * Rotation.from_quat(r)).as_quat()), atol=1e-12)
+    rv = rng.normal(size=(64, 3))
+    got = TP.quat_from_rotvec(T(rv)).numpy()
+    np.testing.assert_allclose(got * np.sign(got[:, 3:4]), P.quat_normalize(Rotation.from_rotvec(rv).as_quat()), atol=1e-12)
+    np.testing.assert_allclose(TP.quat_to_rotvec(T(q)).numpy(), Rotation.from_quat(q).as_rotvec(), atol=1e-9)
