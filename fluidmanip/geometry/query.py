@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from fluidmanip.geometry import pose as P
 
 from fluidmanip.warp_init import init as _init_warp
 
@@ -169,11 +168,6 @@ def closest_points(body: BodyMesh, pose: np.ndarray, points: np.ndarray, max_dis
     dist = out_d.numpy().astype(np.float64)
     dist[face < 0] = np.inf
     return ClosestPoints(out_p.numpy(), out_n.numpy(), dist, face, bary)
-
-
-def posed_vertices(vertices: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Body-frame vertices ``[V, 3]`` moved to the world by ``pose`` ``[7]``."""
-    return P.apply(pose, vertices)
 
 
 

@@ -107,7 +107,3 @@ def oversampled_meshes(meshes: SceneMeshes, factor: float) -> SceneMeshes:
     return SceneMeshes.from_arrays(arrays, meshes.kinematic.cpu().numpy(), device=meshes.kinematic.device,
                                    dtype=meshes.vertices[0].dtype, planes=None if meshes.planes is None else meshes.planes.cpu().numpy())
 
-
-def node_and_edge_counts(meshes: SceneMeshes) -> list[dict]:
-    """Per object: vertices and mesh edges (undirected), for reporting graph sizes (the paper's Table 3)."""
-    return [{"nodes": int(v.shape[0]), "edges": int(len(mesh_edges(f.cpu().numpy())))} for v, f in zip(meshes.vertices, meshes.faces)]

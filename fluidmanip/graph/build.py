@@ -84,10 +84,6 @@ class SceneMeshes:
     def num_objects(self) -> int:
         return len(self.vertices)
 
-    @property
-    def vertex_counts(self) -> list[int]:
-        return [len(v) for v in self.vertices]
-
 
 @dataclass(eq=False)
 class Graph:
