@@ -21,11 +21,11 @@ POUR_PARTICLES = 1300
 
 def pour_scene(seed: int, frames: int, particles: int = POUR_PARTICLES) -> tuple[SceneConfig, dict]:
     """Vase jug upright beside the Martini cup (the training layout), held still; and the task geometry."""
-    from fluidmanip.scenes.catalog import _pour_layout, count, floor
+    from fluidmanip.scenes.catalog import pour_layout, count, floor
     from fluidmanip.scenes.config import FillConfig
 
     rng = np.random.default_rng(seed)
-    jug, cup, d, pivot = _pour_layout(rng, "vase", "martini")
+    jug, cup, d, pivot = pour_layout(rng, "vase", "martini")
     jug = ObjectConfig(**{**jug.__dict__, "motion": {"type": "static"}})
     axis = np.cross([0.0, 0.0, 1.0], d)
     cfg = SceneConfig(name="pour_control", objects=(floor(), cup, jug), liquid=(FillConfig("jug", count(particles, 0.006)),),

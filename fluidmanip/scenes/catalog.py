@@ -70,7 +70,7 @@ def floor() -> ObjectConfig:
     return ObjectConfig(name="floor", mesh="floor", plane=True)
 
 
-def _pour_layout(rng, jug: str, cup: str, name: str = "jug"):
+def pour_layout(rng, jug: str, cup: str, name: str = "jug"):
     """Cup at a random place; jug above the cup's rim height, spout facing it, rim point over the bowl.
 
     Returns ``(jug ObjectConfig without motion, cup ObjectConfig, direction to the cup [3], pivot body [3])``.
@@ -112,7 +112,7 @@ def _tilt_table(rng, axis: np.ndarray, speed: tuple[float, float], angle: tuple[
 
 def _rotation(rng, spacing, jug="vase", cup="martini", name="rotation", speed=(0.8, 2.5), angle=(1.7, 2.6),
               particles=1000, frames=415, pour_share=0.5):
-    jug_obj, cup_obj, d, pivot = _pour_layout(rng, jug, cup)
+    jug_obj, cup_obj, d, pivot = pour_layout(rng, jug, cup)
     pour = rng.random() < pour_share
     if pour:
         toward = d
@@ -177,7 +177,7 @@ def _segments(rng, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, frames: in
 
 @family("translation", "upright Vase jug translates along x, y or z with random, re-drawn velocities")
 def translation(rng, spacing, frames=415):
-    jug_obj, cup_obj, d, _ = _pour_layout(rng, "vase", "martini")
+    jug_obj, cup_obj, d, _ = pour_layout(rng, "vase", "martini")
     _, _, _, ch = dims("martini")
     p0 = np.array(jug_obj.position)
     lo = np.array([p0[0] - 0.15, p0[1] - 0.15, ch + 0.01])
@@ -190,7 +190,7 @@ def translation(rng, spacing, frames=415):
 
 @family("fullbody", "Vase jug moves upward along a direction in the xy-plane while tilting with a random angular velocity")
 def fullbody(rng, spacing, frames=415):
-    jug_obj, cup_obj, d, pivot = _pour_layout(rng, "vase", "martini")
+    jug_obj, cup_obj, d, pivot = pour_layout(rng, "vase", "martini")
     heading = rng.uniform(0, 2 * np.pi)
     vel = np.array([np.cos(heading), np.sin(heading), 0.0]) * rng.uniform(0.0, 0.12) + [0.0, 0.0, rng.uniform(0.02, 0.1)]
     axis = unit(np.cross([0.0, 0.0, 1.0], d if rng.random() < 0.5 else unit(rng.normal(size=3) * [1, 1, 0])) + [0, 0, rng.uniform(-0.3, 0.3)])
@@ -248,7 +248,7 @@ def scooping(rng, spacing, frames=415):
 
 @family("two_jugs", "two Vase jugs on opposite sides of the Martini cup pour at once, independently controlled")
 def two_jugs(rng, spacing, frames=415):
-    jug_a, cup_obj, d, pivot = _pour_layout(rng, "vase", "martini", name="jug_a")
+    jug_a, cup_obj, d, pivot = pour_layout(rng, "vase", "martini", name="jug_a")
     jr, _, _, _ = dims("vase")
     cr, _, _, _ = dims("martini")
     # Both rims well apart over the bowl, so the tilting jugs do not swing into each other.

@@ -78,7 +78,7 @@ def _basis(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     return np.stack([right, up, toward_eye])
 
 
-def _visible_half_sizes(extent: float, aspect: float) -> tuple[float, float]:
+def visible_half_sizes(extent: float, aspect: float) -> tuple[float, float]:
     """Half width and half height (metres) shown by a panel of pixel aspect ``w / h``."""
     return 0.5 * extent * max(aspect, 1.0), 0.5 * extent * max(1.0 / aspect, 1.0)
 

@@ -149,7 +149,7 @@ class _ObjectCache:
 _OBJECT_CACHE: "weakref.WeakKeyDictionary[RenderObject, _ObjectCache]" = weakref.WeakKeyDictionary()
 
 
-def _object_cache(obj: RenderObject) -> _ObjectCache:
+def object_cache(obj: RenderObject) -> _ObjectCache:
     cache = _OBJECT_CACHE.get(obj)
     if cache is None:
         cache = _OBJECT_CACHE[obj] = _ObjectCache(obj)

@@ -33,14 +33,14 @@ from matplotlib.path import Path
 
 from fluidmanip.geometry.pose import quat_to_matrix
 from fluidmanip.viz.camera import Camera
-from fluidmanip.viz.meshprep import _object_cache
+from fluidmanip.viz.meshprep import object_cache
 from fluidmanip.viz.objects import RenderObject
 
 _N_SHADES = 12  # quantisation levels of the Lambert shade (one compound path per level)
 _AMBIENT = 0.38
 _LIGHT_CAM = np.array([-0.35, 0.6, 0.72])  # light direction in camera coordinates (right, up, toward eye)
 
-_MOVETO, _LINETO = Path.MOVETO, Path.LINETO
+MOVETO, LINETO = Path.MOVETO, Path.LINETO
 
 
 def _cycle_order(succ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,13 +73,13 @@ class _MeshFrame:
         self.edge_colors = [np.zeros((0, 4)) for _ in range(n_slabs)]
 
 
-class _Scene:
+class PaintedScene:
     """Static, concatenated mesh data of a list of objects, with a one-frame memo so that panels
     showing the same objects (ground truth | learned) share the mesh work of each frame."""
 
     def __init__(self, objects: Sequence[RenderObject]) -> None:
         self.objects = list(objects)
-        caches = [_object_cache(o) for o in self.objects]
+        caches = [object_cache(o) for o in self.objects]
         self.floors = [(o, c) for o, c in zip(self.objects, caches) if o.is_floor]
         self.meshes = [(o, c) for o, c in zip(self.objects, caches) if not o.is_floor and len(c.faces)]
         self.edged = [(o, c) for o, c in zip(self.objects, caches) if not o.is_floor and len(c.edges)]
@@ -176,7 +176,7 @@ class _Scene:
             bounds = np.concatenate([[0], np.flatnonzero(eslab[1:] != eslab[:-1]) + 1, [len(eslab)]])
             for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
                 s = int(eslab[a])
-                codes = np.tile(np.array([_MOVETO, _LINETO], dtype=Path.code_type), b - a)
+                codes = np.tile(np.array([MOVETO, LINETO], dtype=Path.code_type), b - a)
                 out.edge_paths[s].append(Path(verts[2 * a : 2 * b], codes, readonly=True))
                 out.edge_colors[s] = np.concatenate([out.edge_colors[s], c.edge_rgba[None]])
         return out
@@ -207,7 +207,7 @@ class _Scene:
         rep, dist = _cycle_order(succ)
         order = np.lexsort((-dist, rep, eg))
         verts = xy[ea[order]]
-        codes = np.where(rep[order] == order, _MOVETO, _LINETO).astype(Path.code_type)
+        codes = np.where(rep[order] == order, MOVETO, LINETO).astype(Path.code_type)
         eg = eg[order]
         cuts = np.flatnonzero(eg[1:] != eg[:-1]) + 1
         starts = np.concatenate([[0], cuts])
@@ -226,16 +226,16 @@ class _Scene:
                     out.fill_colors[s][fr] = colors[sel]
 
 
-_SCENES: dict[tuple, _Scene] = {}
+_SCENES: dict[tuple, PaintedScene] = {}
 
 
-def _scene(objects: Sequence[RenderObject]) -> _Scene:
-    """The cached :class:`_Scene` of ``objects`` (a few recent ones are kept; a scene holds its
+def painted_scene(objects: Sequence[RenderObject]) -> PaintedScene:
+    """The cached :class:`PaintedScene` of ``objects`` (a few recent ones are kept; a scene holds its
     objects, so their ids cannot be reused while it is cached)."""
     key = tuple(id(o) for o in objects)
     scene = _SCENES.get(key)
     if scene is None:
         while len(_SCENES) >= 4:
             _SCENES.pop(next(iter(_SCENES)))
-        scene = _SCENES[key] = _Scene(objects)
+        scene = _SCENES[key] = PaintedScene(objects)
     return scene

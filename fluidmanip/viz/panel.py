@@ -22,9 +22,9 @@ from matplotlib.path import Path
 
 from fluidmanip.errors import ConfigError, DataError
 from fluidmanip.geometry.pose import apply, quat_rotate
-from fluidmanip.viz.camera import Camera, _visible_half_sizes, fit_camera
+from fluidmanip.viz.camera import Camera, visible_half_sizes, fit_camera
 from fluidmanip.viz.objects import RenderObject
-from fluidmanip.viz.painter import _LINETO, _MOVETO, _Scene, _scene
+from fluidmanip.viz.painter import LINETO, MOVETO, PaintedScene, painted_scene
 
 __all__ = ["render_frame", "DEFAULT_PARTICLE_COLOR"]
 
@@ -33,7 +33,7 @@ DEFAULT_PARTICLE_COLOR = (0.12, 0.42, 0.88)
 
 _FLOOR_COLOR = (0.90, 0.90, 0.88)
 _FLOOR_GRID_COLOR = (0.74, 0.74, 0.72)
-_HEADER_FRAC = 0.09  # fraction of a panel's height kept free for its title
+HEADER_FRAC = 0.09  # fraction of a panel's height kept free for its title
 
 
 def _nice_step(span: float) -> float:
@@ -64,7 +64,7 @@ def _estimate_spacing(positions: np.ndarray, rng_seed: int = 0) -> float | None:
     return float(np.median(nn)) * (ref_n / n) ** (1.0 / 3.0)
 
 
-def _default_point_size(positions: np.ndarray, px_per_m: float, dpi: float) -> float:
+def default_point_size(positions: np.ndarray, px_per_m: float, dpi: float) -> float:
     spacing = _estimate_spacing(positions)
     diameter_px = 4.0 if spacing is None else float(np.clip(1.05 * spacing * px_per_m, 1.5, 14.0))
     return (diameter_px * 72.0 / dpi) ** 2
@@ -86,7 +86,7 @@ class _PanelRenderer:
     def __init__(self, ax, objects: Sequence[RenderObject], n_slabs: int) -> None:
         self.ax = ax
         self.key = tuple(id(o) for o in objects) + (n_slabs,)
-        self.scene = _scene(objects)
+        self.scene = painted_scene(objects)
         self.n_slabs = n_slabs
         self.point_size: float | None = None
         ax.set_axis_off()
@@ -108,7 +108,7 @@ class _PanelRenderer:
                 ax.add_collection(a, autolim=False)
             self.layers.append((back, parts, front, edges))
             self.artists += [back, parts, front, edges]
-        self.title = ax.text(0.5, 1.0 - 0.5 * _HEADER_FRAC, "", transform=ax.transAxes, ha="center", va="center",
+        self.title = ax.text(0.5, 1.0 - 0.5 * HEADER_FRAC, "", transform=ax.transAxes, ha="center", va="center",
                              fontsize=11, color=(0.15, 0.15, 0.15), zorder=1e6)
         self.artists.append(self.title)
 
@@ -136,7 +136,7 @@ class _PanelRenderer:
         if len(pos):
             pos = pos[np.all(np.isfinite(pos), axis=1)]
         w_px, h_px, dpi = self._axes_pixels()
-        header = _HEADER_FRAC if title else 0.0
+        header = HEADER_FRAC if title else 0.0
         aspect = max(w_px, 1.0) / max(h_px * (1.0 - header), 1.0)
         if not camera.is_fitted:
             fitted = self._fit_frame(pos, frame_index, camera, aspect)
@@ -146,7 +146,7 @@ class _PanelRenderer:
         basis = camera.basis
         center = np.asarray(camera.center)
         extent = float(camera.extent)
-        half_w, half_h = _visible_half_sizes(extent, aspect)
+        half_w, half_h = visible_half_sizes(extent, aspect)
         ax.set_xlim(-half_w, half_w)
         ax.set_ylim(-half_h, -half_h + 2.0 * half_h / (1.0 - header))
         px_per_m = w_px / (2.0 * half_w)
@@ -166,11 +166,11 @@ class _PanelRenderer:
         p_rgba = np.empty((len(pp), 4))
         p_rgba[:, :3] = np.clip(base[None, :3] * (0.55 + 0.55 * t) + 0.10 * t, 0.0, 1.0)
         p_rgba[:, 3] = base[3]
-        cuts = _Scene.slab_cuts(camera, self.n_slabs)
+        cuts = PaintedScene.slab_cuts(camera, self.n_slabs)
         splits = np.concatenate([[0], np.searchsorted(pp[:, 2], cuts, side="right"), [len(pp)]])
         if point_size is None:
             if self.point_size is None:
-                self.point_size = _default_point_size(pos, px_per_m, dpi)
+                self.point_size = default_point_size(pos, px_per_m, dpi)
             point_size = self.point_size
         for k, (back, parts, front, edges) in enumerate(self.layers):
             a, b = int(splits[k]), int(splits[k + 1])
@@ -210,7 +210,7 @@ class _PanelRenderer:
             seg = [np.array([[x, y0, z], [x, y1, z]]) for x in xs] + [np.array([[x0, y, z], [x1, y, z]]) for y in ys]
             if seg:
                 seg = (apply(pose, np.stack(seg)) - center) @ basis.T
-                codes = np.tile(np.array([_MOVETO, _LINETO], dtype=Path.code_type), len(seg))
+                codes = np.tile(np.array([MOVETO, LINETO], dtype=Path.code_type), len(seg))
                 grid_paths.append(Path(seg[:, :, :2].reshape(-1, 2), codes))
         self.floor.set_verts(polys)
         self.floor_grid.set_paths(grid_paths)

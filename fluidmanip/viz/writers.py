@@ -19,9 +19,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fluidmanip.errors import ConfigError, DataError
-from fluidmanip.viz.camera import Camera, _visible_half_sizes, fit_camera
+from fluidmanip.viz.camera import Camera, visible_half_sizes, fit_camera
 from fluidmanip.viz.objects import RenderObject
-from fluidmanip.viz.panel import _HEADER_FRAC, _default_point_size, render_frame
+from fluidmanip.viz.panel import HEADER_FRAC, default_point_size, render_frame
 
 __all__ = ["render_snapshots", "render_video", "plot_curves"]
 
@@ -86,13 +86,13 @@ def _new_figure(width_px: int, height_px: int, dpi: float) -> tuple[Figure, Figu
 
 def _shared_point_size(panels, camera: Camera, frame: int, panel_w: float, panel_h: float, dpi: float) -> float:
     """One marker size for all panels, from the first non-empty panel at ``frame``."""
-    half_w, _ = _visible_half_sizes(camera.extent, panel_w / panel_h)
+    half_w, _ = visible_half_sizes(camera.extent, panel_w / panel_h)
     px_per_m = panel_w / (2.0 * half_w)
     for _, traj in panels:
         pos = np.asarray(traj[frame], dtype=np.float64)
         pos = pos[np.all(np.isfinite(pos), axis=1)] if len(pos) else pos
         if len(pos) >= 2:
-            return _default_point_size(pos, px_per_m, dpi)
+            return default_point_size(pos, px_per_m, dpi)
     return (4.0 * 72.0 / dpi) ** 2
 
 
@@ -136,10 +136,10 @@ def render_snapshots(
     pw, ph = int(panel_size[0]), int(panel_size[1])
     if pw < 16 or ph < 16:
         raise ConfigError(f"panel_size must be at least 16x16 pixels, got {panel_size}")
-    aspect = pw / (ph * (1.0 - _HEADER_FRAC))
+    aspect = pw / (ph * (1.0 - HEADER_FRAC))
     camera = _complete_camera(camera, panels, objects, cols, aspect)
     if point_size is None:
-        point_size = _shared_point_size(panels, camera, cols[0], pw, ph * (1.0 - _HEADER_FRAC), dpi)
+        point_size = _shared_point_size(panels, camera, cols[0], pw, ph * (1.0 - HEADER_FRAC), dpi)
     nrows, ncols = len(panels), len(cols)
     fig, canvas = _new_figure(ncols * pw, nrows * ph, dpi)
     for c, f in enumerate(cols):  # column-major: the rows of a column share the mesh work
@@ -148,7 +148,7 @@ def render_snapshots(
             title = f"frame {f}" if dt is None else f"frame {f}  (t = {f * dt:.2f} s)"
             render_frame(ax, traj[f], objects, f, camera, title=title, particle_color=particle_color, point_size=point_size)
             if c == 0:
-                ax.text(0.02, 1.0 - 0.5 * _HEADER_FRAC, label, transform=ax.transAxes, ha="left", va="center",
+                ax.text(0.02, 1.0 - 0.5 * HEADER_FRAC, label, transform=ax.transAxes, ha="left", va="center",
                         fontsize=11, fontweight="bold", color=(0.1, 0.1, 0.1))
     with _atomic_path(path_png, ".png") as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, facecolor=_BACKGROUND)
@@ -213,10 +213,10 @@ def render_video(
     pw, ph = _even(panel_size[0]), _even(panel_size[1])
     if pw < 16 or ph < 16:
         raise ConfigError(f"panel_size must be at least 16x16 pixels, got {panel_size}")
-    aspect = pw / (ph * (1.0 - _HEADER_FRAC))
+    aspect = pw / (ph * (1.0 - HEADER_FRAC))
     camera = _complete_camera(camera, panels, objects, None, aspect)
     if point_size is None:
-        point_size = _shared_point_size(panels, camera, 0, pw, ph * (1.0 - _HEADER_FRAC), dpi)
+        point_size = _shared_point_size(panels, camera, 0, pw, ph * (1.0 - HEADER_FRAC), dpi)
     n = len(panels)
     width, height = n * pw, ph
     fig, canvas = _new_figure(width, height, dpi)

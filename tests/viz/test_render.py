@@ -119,7 +119,7 @@ def test_fit_camera_ignores_floor_and_frames_everything(scene):
     assert cam.is_fitted
     assert cam.extent < 0.5  # the 1.5 m floor does not dominate
     assert abs(fit_camera(traj, objects[1:], aspect=4 / 3).extent - cam.extent) < 1e-12
-    half_w, half_h = viz_camera._visible_half_sizes(cam.extent, 4 / 3)
+    half_w, half_h = viz_camera.visible_half_sizes(cam.extent, 4 / 3)
     box = objects[1]
     pts = np.concatenate([traj.reshape(-1, 3)] + [box.world_vertices(i) for i in range(len(traj))])
     scr = cam.project(pts)
