@@ -1,6 +1,9 @@
 """The ``fluidmanip`` command line.
 
-Every subcommand reports bad input as one ``error: ...`` line (exit status 2), never a traceback.
+Every subcommand reports bad input as one ``error: ...`` line (exit status 2), never a traceback; a
+fault of the machine (a full disk, a folder it may not write, memory) is one line with exit status 1,
+and so is an unexpected failure, which names its type. ``--debug`` (anywhere on the line) or
+``FLUIDMANIP_DEBUG=1`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from fluidmanip.errors import FluidmanipError  # noqa: E402
+from fluidmanip.errors import ConfigError, FluidmanipError, NoSpaceError  # noqa: E402
+
+DEBUG_ENV = "FLUIDMANIP_DEBUG"
 
 
 def _shard(text: str) -> tuple[int, int]:
@@ -26,6 +31,68 @@ def _shard(text: str) -> tuple[int, int]:
     return i, n
 
 
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
+    return value
+
+
+def _at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def _torch_device(name: str, flag: str = "--device"):
+    """The torch device ``name``; a device this machine lacks is a one-line error naming the way out."""
+    import torch
+
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise ConfigError(f"{flag} {name!r} is not a device; use cpu or cuda") from None
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(f"{flag} {name}: no CUDA GPU is available on this machine; use {flag} cpu")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise ConfigError(f"{flag} {name}: this machine has {torch.cuda.device_count()} CUDA GPU(s)")
+    elif device.type != "cpu":
+        raise ConfigError(f"{flag} {name!r}: fluidmanip runs on cpu or cuda")
+    return device
+
+
+def _warp_device(name: str) -> str:
+    """Check that Warp (the ground truth) can run on ``name`` before any work starts."""
+    if name == "cpu":
+        return name
+    if not name.startswith("cuda"):
+        raise ConfigError(f"--device {name!r}: the ground truth runs on cpu or cuda")
+    import warp as wp
+
+    from fluidmanip.warp_init import init
+
+    init()
+    if not wp.is_cuda_available():
+        raise ConfigError(f"--device {name}: no CUDA GPU is available to Warp on this machine; use --device cpu")
+    try:
+        wp.get_device(name)
+    except (RuntimeError, ValueError):
+        raise ConfigError(f"--device {name}: Warp has no such device") from None
+    return name
+
+
 def _solver_params(args):
     from dataclasses import replace
 
@@ -34,16 +101,25 @@ def _solver_params(args):
 
     params = load_yaml(PBFParams, args.solver_config) if args.solver_config else PBFParams()
     if args.spacing is not None:
-        params = replace(params, spacing=args.spacing)
+        try:
+            params = replace(params, spacing=args.spacing)
+        except ValueError as exc:
+            raise ConfigError(f"--spacing {args.spacing}: {exc}") from None
     return params
 
 
 def cmd_generate(args) -> int:
     from fluidmanip.data.generate import generate
 
+    _warp_device(args.device)
     summary = generate(args.scene, args.episodes, args.seed, args.out, device=args.device, workers=args.workers,
-                       shard=args.shard, params=_solver_params(args), frames=args.frames, progress=not args.quiet)
+                       shard=args.shard, params=_solver_params(args), frames=args.frames, progress=not args.quiet,
+                       force=args.force, max_particles=args.max_particles)
     print(json.dumps(summary))
+    if summary.get("merging"):
+        print(f"warning: {args.out} was not written: {summary['merging']} holds the merge lock in "
+              f"{args.out}.parts; rerun once it is done (if no generate runs, remove {args.out}.parts/.merge-lock)",
+              file=sys.stderr)
     if summary.get("speed_clamped"):
         print(f"warning: the ground truth clamped {summary['speed_clamped']} particle speeds to max_speed; "
               "raise max_speed in --solver-config if the scene is meant to move that fast", file=sys.stderr)
@@ -83,8 +159,15 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_render(args) -> int:
+    from fluidmanip.data.episodes import EpisodeFile
     from fluidmanip.viz.episode import render_episode_file
 
+    with EpisodeFile(args.file) as ef:
+        frames = ef.load(args.episode).positions.shape[0]
+    bad = [t for t in args.frames or [] if not 0 <= t < frames]
+    if bad:
+        raise ConfigError(f"--frames {' '.join(map(str, bad))}: episode {args.episode} of {args.file} has frames "
+                          f"0 .. {frames - 1}")
     written = render_episode_file(args.file, args.out, episode=args.episode, video=args.video, frames=args.frames,
                                   stride=args.stride)
     for w in written:
@@ -130,6 +213,7 @@ def cmd_train(args) -> int:
     from fluidmanip.training.config import TrainConfig
 
     cfg = load_yaml(TrainConfig, args.config, parse_overrides(args.set))
+    _torch_device(cfg.device, "device:")
     if args.nproc_per_node > 1 or args.nnodes > 1:
         # Re-launch this command under torchrun; each process runs the single-process path below.
         from torch.distributed.run import main as torchrun
@@ -150,10 +234,29 @@ def cmd_train(args) -> int:
 
 def cmd_rollout(args) -> int:
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
-    from fluidmanip.rollout import rollout_file
+    from fluidmanip.data.episodes import EpisodeFile
+    from fluidmanip.graph.build import HISTORY
+    from fluidmanip.rollout import check_output, rollout_file
 
-    overrides = {"crossing_offset": 0.5 * float(load(args.checkpoint).get("spacing", 0.006))} if args.project_crossings else {}
-    sim, ckpt = simulator_from_checkpoint(args.checkpoint, args.device, **overrides)
+    if args.frames is not None and args.frames < HISTORY + 2:
+        raise ConfigError(f"--frames {args.frames}: a rollout copies the first {HISTORY + 1} frames and predicts from "
+                          f"there, so it needs at least {HISTORY + 2}")
+    check_output(args.out, args.data, args.checkpoint)
+    device = _torch_device(args.device)
+    ckpt = load(args.checkpoint)
+    with EpisodeFile(args.data) as ef:
+        spacing = float(ef.meta["spacing"])
+    trained = ckpt.get("spacing")
+    if trained is not None and abs(float(trained) - spacing) > 1e-9 * max(spacing, 1.0):
+        raise ConfigError(f"{args.checkpoint} was trained on particles {float(trained) * 1e3:g} mm apart, {args.data} "
+                          f"has {spacing * 1e3:g} mm; the model's radii and statistics hold at its training spacing only")
+    # Default: the checkpoint's own setting; --project-crossings / --no-project-crossings say otherwise.
+    overrides = {}
+    if args.project_crossings is True:
+        overrides = {"crossing_offset": 0.5 * float(trained if trained is not None else spacing)}
+    elif args.project_crossings is False:
+        overrides = {"crossing_offset": 0.0}
+    sim, ckpt = simulator_from_checkpoint(args.checkpoint, device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
                        episodes=args.episodes, frames=args.frames, progress=not args.quiet)
     print(out)
@@ -167,6 +270,9 @@ def cmd_evaluate(args) -> int:
         return _evaluate_suite(args)
     if args.rollouts is None:
         raise FluidmanipError("give a rollout file, or --suite with --models and --checkpoints")
+    from fluidmanip.rollout import check_rollout_file
+
+    check_rollout_file(args.rollouts)
     result = evaluate_file(args.rollouts, leaks=not args.no_leaks)
     out = args.out or Path(args.rollouts).parent
     references = reference_results(args.rollouts, out, device=args.device) if result["kind"] == "learned" else {}
@@ -285,20 +391,47 @@ def cmd_report(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line (``error: ...``) with a pointer to ``--help``, not the usage block."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def _add_debug(parser: argparse.ArgumentParser) -> None:
+    # SUPPRESS: a subcommand's parser leaves the attribute alone unless --debug is given there.
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help=f"show the traceback of an error (also: {DEBUG_ENV}=1)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="fluidmanip", description="Learned liquid dynamics under rigid-body manipulation")
+    _add_debug(p)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    add_parser = sub.add_parser
+
+    def add_with_debug(*a, **k):
+        parser = add_parser(*a, **k)
+        _add_debug(parser)
+        return parser
+
+    sub.add_parser = add_with_debug
 
     g = sub.add_parser("generate", help="simulate episodes with the PBF ground truth into an HDF5 file")
     g.add_argument("--scene", required=True, help="scene family (see `fluidmanip scenes`) or a scene YAML file")
-    g.add_argument("--episodes", type=int, default=1)
+    g.add_argument("--episodes", type=_at_least(1), default=1)
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--out", required=True, type=Path)
     g.add_argument("--device", default="cpu", help="warp device: cpu or cuda")
-    g.add_argument("--workers", type=int, default=1, help="episodes simulated in parallel processes")
+    g.add_argument("--workers", type=_at_least(1), default=1, help="episodes simulated in parallel processes")
     g.add_argument("--shard", type=_shard, default=(0, 1), help="i/n: simulate only episodes with index %% n == i")
-    g.add_argument("--frames", type=int, default=None, help="override the scene's frame count (415)")
-    g.add_argument("--spacing", type=float, default=None, help="particle lattice spacing in metres (default 0.006)")
+    g.add_argument("--frames", type=_at_least(1), default=None, help="override the scene's frame count (415)")
+    g.add_argument("--spacing", type=_positive, default=None, help="particle lattice spacing in metres (default 0.006)")
+    g.add_argument("--force", action="store_true",
+                   help="start even when the estimated memory exceeds what this machine has available, "
+                        "or the estimated time is more than an hour")
+    g.add_argument("--max-particles", type=_at_least(1), default=500_000,
+                   help="refuse episodes with more particles than this (default 500000)")
     g.add_argument("--solver-config", type=Path, default=None, help="YAML of PBFParams")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=cmd_generate)
@@ -319,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--episode", type=int, default=0, help="episode position in the file")
     r.add_argument("--video", action="store_true")
     r.add_argument("--frames", type=int, nargs="*", default=None, help="snapshot frames (default: 5 evenly spaced)")
-    r.add_argument("--stride", type=int, default=2, help="video frame stride")
+    r.add_argument("--stride", type=_at_least(1), default=2, help="video frame stride")
     r.set_defaults(func=cmd_render)
 
     vw = sub.add_parser("view", help="interactive 3D viewer in the browser (ground truth, or truth and prediction)")
@@ -382,10 +515,11 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--data", required=True, type=Path)
     ro.add_argument("--out", required=True, type=Path)
     ro.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
-    ro.add_argument("--frames", type=int, default=None, help="limit the rollout length")
+    ro.add_argument("--frames", type=int, default=None, help="limit the rollout length (at least 7)")
     ro.add_argument("--device", default="cpu")
-    ro.add_argument("--project-crossings", action="store_true",
-                    help="undo particles' crossings of object surfaces after every step (against tunnelling)")
+    ro.add_argument("--project-crossings", action=argparse.BooleanOptionalAction, default=None,
+                    help="undo particles' crossings of object surfaces after every step (against tunnelling); "
+                         "default: as the checkpoint was trained")
     ro.add_argument("--quiet", action="store_true")
     ro.set_defaults(func=cmd_rollout)
 
@@ -485,16 +619,64 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(text: str) -> str:
+    return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+def _fault(exc: BaseException) -> str:
+    """One line for an exception that is not a user error: what failed and where."""
+    if isinstance(exc, OSError):
+        from fluidmanip.atomic import is_no_space
+
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        if is_no_space(exc):
+            return f"no space left on the disk{where}; free some space and rerun (finished outputs are kept)"
+        reason = exc.strerror or _one_line(exc) or type(exc).__name__
+        return f"{reason}{where}"
+    if isinstance(exc, MemoryError):
+        return "out of memory; use fewer particles (a larger --spacing), fewer --workers or a smaller batch"
+    return (f"unexpected {type(exc).__name__}: {_one_line(exc)[:300]} "
+            f"(rerun with --debug or {DEBUG_ENV}=1 for the traceback)")
+
+
+def _debug(args) -> bool:
+    return bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
+def _exit_now(code: int) -> None:
+    # HDF5 may crash the process while freeing a file whose write failed (full disk); the message is out
+    # and the temporaries are gone, so leave without running the library's finalisers.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if _debug(args):
+        os.environ[DEBUG_ENV] = "1"  # torchrun's re-launched processes inherit it
+        return args.func(args)
     try:
         return args.func(args)
+    except NoSpaceError as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        if argv is None:
+            _exit_now(1)
+        return 1
     except FluidmanipError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a fault or a bug: one line here, the traceback under --debug
+        print(f"error: {_fault(exc)}", file=sys.stderr)
+        if argv is None and isinstance(exc, OSError):
+            from fluidmanip.atomic import is_no_space
+
+            if is_no_space(exc):
+                _exit_now(1)
+        return 1
 
 
 if __name__ == "__main__":

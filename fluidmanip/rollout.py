@@ -162,6 +162,8 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
     check_output(out, data, checkpoint or None)
     with E.EpisodeFile(data) as ef:
         names = _selected(ef, episodes)
+        for n in names:
+            E.check_layout(ef.f, n, ef.path)
         size = sum(2 * ef.f["episodes"][n]["positions"].size * 4 + ef.f["episodes"][n]["poses"].size * 8 for n in names)
     remove_stale_temporaries(out)
     require_space(out, size + (1 << 20), "rollout file")
@@ -216,3 +218,27 @@ def _selected(ef: E.EpisodeFile, episodes: list[int] | None) -> list[str]:
 def open_rollouts(path: str | Path) -> h5py.File:
     """Open a rollout file (clear errors for other files)."""
     return E.open_file(path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")
+
+
+def check_rollout_file(path: str | Path) -> None:
+    """Refuse a rollout file that cannot be scored: not a rollout file, no complete episode, an episode without
+    ``predicted`` or with prediction and truth of other shapes, too short to hold a predicted frame, or non-finite."""
+    with open_rollouts(path) as f:
+        names = E.complete_episodes(f)
+        if not names:
+            raise DataError(f"{path} holds no complete episode; nothing to evaluate")
+        for name in names:
+            g = f["episodes"][name]
+            if "predicted" not in g or "positions" not in g or "poses" not in g:
+                raise DataError(f"{path}: episode {name} lacks positions, poses or predicted; write it again with "
+                                "`fluidmanip rollout`")
+            pred, true = g["predicted"], g["positions"]
+            if pred.shape != true.shape or pred.ndim != 3:
+                raise DataError(f"{path}: episode {name} predicts {pred.shape} but records {true.shape}")
+            if pred.shape[0] < HISTORY + 2:
+                raise DataError(f"{path}: episode {name} has {pred.shape[0]} frames, none predicted (the first "
+                                f"{HISTORY + 1} are copied); roll out at least {HISTORY + 2}")
+            for what, ds in (("predicted", pred), ("positions", true), ("poses", g["poses"])):
+                bad = E.first_nonfinite(ds[()])
+                if bad is not None:
+                    raise DataError(f"{path}: episode {name} has non-finite {what} (first at frame {bad})")

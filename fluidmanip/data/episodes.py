@@ -194,14 +194,19 @@ def _layout_problems(f: h5py.File, name: str) -> tuple[list[str], bool]:
     return problems, False
 
 
+def check_layout(f: h5py.File, name: str, path: str | Path = "the file") -> None:
+    """Raise :class:`DataError` naming the first thing wrong with the layout of episode ``name`` (no values read)."""
+    problems, _ = _layout_problems(f, name)
+    if problems:
+        raise DataError(f"{path}: {problems[0]}; run `fluidmanip inspect {path}`")
+
+
 _OBJECT_ATTRS = ("object_names", "object_meshes", "object_kinematic", "object_plane")
 
 
 def read_episode(f: h5py.File, name: str, path: str | Path = "the file") -> Episode:
     """Episode ``name`` of ``f``; a malformed layout or non-finite positions or poses raise :class:`DataError`."""
-    problems, _ = _layout_problems(f, name)
-    if problems:
-        raise DataError(f"{path}: {problems[0]}; run `fluidmanip inspect {path}`")
+    check_layout(f, name, path)
     g = f["episodes"][name]
     objects = tuple(
         ObjectInfo(_str(n), _str(m), bool(k), bool(p))
@@ -227,6 +232,20 @@ def first_nonfinite(values: np.ndarray) -> int | None:
     return None if ok.all() else int(np.argmin(ok))
 
 
+def check_root(f: h5py.File, meta: dict, path: str | Path, kind: str = "episode") -> None:
+    """Raise :class:`DataError` when ``f`` lacks a root attribute or its meshes / episodes groups, or when its
+    ``dt`` or ``spacing`` is not a positive number (``meta``: :func:`read_meta` of ``f``)."""
+    lacking = [k for k in _ROOT_ATTRS if k not in meta] + \
+        [f"/{g}" for g in ("meshes", "episodes") if not isinstance(f.get(g), h5py.Group)]
+    if lacking:
+        raise DataError(f"{path} is a partial {kind} file: it lacks {', '.join(lacking)}; "
+                        f"run `fluidmanip inspect {path}` and make it again")
+    for k in ("dt", "spacing"):
+        value = np.asarray(meta[k], dtype=np.float64)
+        if value.shape != () or not np.isfinite(value) or value <= 0:
+            raise DataError(f"{path}: root attribute {k} = {meta[k]!r} is not a positive number")
+
+
 class EpisodeFile:
     """Read-only access: ``with EpisodeFile(path) as ef: ep = ef.load(ef.names[0])``."""
 
@@ -238,15 +257,7 @@ class EpisodeFile:
         try:
             self.meta = read_meta(self.f)
             if strict:
-                lacking = [k for k in _ROOT_ATTRS if k not in self.meta] + \
-                    [f"/{g}" for g in ("meshes", "episodes") if not isinstance(self.f.get(g), h5py.Group)]
-                if lacking:
-                    raise DataError(f"{self.path} is a partial episode file: it lacks {', '.join(lacking)}; "
-                                    f"run `fluidmanip inspect {self.path}` and make it again")
-                for k in ("dt", "spacing"):
-                    value = np.asarray(self.meta[k], dtype=np.float64)
-                    if value.shape != () or not np.isfinite(value) or value <= 0:
-                        raise DataError(f"{self.path}: root attribute {k} = {self.meta[k]!r} is not a positive number")
+                check_root(self.f, self.meta, self.path)
         except BaseException:
             self.f.close()
             raise

@@ -141,7 +141,12 @@ class TrajectoryFile:
         else:
             self.f = E.open_file(self.path)
         self.is_rollout = fmt == ROLLOUT_FORMAT
-        self.meta = E.read_meta(self.f)
+        try:
+            self.meta = E.read_meta(self.f)
+            E.check_root(self.f, self.meta, self.path, "rollout" if self.is_rollout else "episode")
+        except BaseException:
+            self.f.close()
+            raise
         self.names = E.complete_episodes(self.f)
         if not self.names:
             self.f.close()
@@ -178,13 +183,9 @@ class TrajectoryFile:
     def episode(self, episode: int | str) -> EpisodeView:
         name = self.name_of(episode)
         g = self.f["episodes"][name]
-        for ds in ("positions", "poses") + (("predicted",) if self.is_rollout else ()):
-            if ds not in g:
-                raise DataError(f"{self.path}: episode {name} has no {ds!r} dataset; run `fluidmanip inspect` on it")
-        lacking = [a for a in E._OBJECT_ATTRS if a not in g.attrs]
-        if lacking:
-            raise DataError(f"{self.path}: episode {name} lacks the attribute(s) {', '.join(lacking)}; "
-                            "run `fluidmanip inspect` on it")
+        E.check_layout(self.f, name, self.path)
+        if self.is_rollout and "predicted" not in g:
+            raise DataError(f"{self.path}: episode {name} has no 'predicted' dataset; write it again with `fluidmanip rollout`")
         objects = tuple(
             E.ObjectInfo(E._str(n), E._str(m), bool(k), bool(p))
             for n, m, k, p in zip(g.attrs["object_names"], g.attrs["object_meshes"], g.attrs["object_kinematic"],

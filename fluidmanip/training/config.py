@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+# The shortest validation rollout that predicts a frame: the model's history H + 1 = 6 copied frames
+# (fluidmanip.graph.build.HISTORY, not imported here: that module pulls in torch) and one predicted.
+_MIN_ROLLOUT_FRAMES = 7
 
 
 @dataclass(frozen=True)
@@ -45,3 +50,37 @@ class TrainConfig:
     valid_rollout_frames: int = 40  # frames of the validation rollout
     max_episodes: int | None = None  # cap on training episodes loaded (None: all)
     device: str = "cpu"  # torch device; under torchrun each rank takes cuda:LOCAL_RANK when this is "cuda"
+
+    def __post_init__(self):
+        """Range checks: a value that cannot be honoured is an error, never quietly replaced."""
+        problems = []
+
+        def need(ok: bool, text: str):
+            if not ok:
+                problems.append(text)
+
+        def number(name: str, low: float, strict: bool = True, high: float | None = None):
+            v = getattr(self, name)
+            ok = math.isfinite(v) and (v > low if strict else v >= low) and (high is None or v <= high)
+            span = f"{'>' if strict else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
+            need(ok, f"{name} must be a finite number {span}, got {v}")
+
+        need(len(self.train) > 0, "train must list at least one episode file")
+        for name in ("latent", "processor_steps", "mlp_layers", "batch_size", "steps", "stats_samples", "log_every",
+                     "checkpoint_every", "valid_windows"):
+            need(getattr(self, name) >= 1, f"{name} must be at least 1, got {getattr(self, name)}")
+        for name in ("pushforward", "pushforward_after", "valid_every"):
+            need(getattr(self, name) >= 0, f"{name} must be at least 0, got {getattr(self, name)}")
+        need(self.valid_rollout_frames >= _MIN_ROLLOUT_FRAMES,
+             f"valid_rollout_frames must be at least {_MIN_ROLLOUT_FRAMES} (the model's history and one predicted "
+             f"frame), got {self.valid_rollout_frames}")
+        need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
+        for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
+            number(name, 0.0)
+        for name in ("noise", "drift"):
+            number(name, 0.0, strict=False)
+        number("noise_correction", 0.0, strict=False, high=1.0)
+        need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")
+        if problems:
+            # from_dict turns this into a ConfigError that names the config file.
+            raise ValueError("; ".join(problems))

@@ -25,6 +25,8 @@ from fluidmanip.graph.build import batch_graphs
 from fluidmanip.models.registry import build_model, get_variant
 from fluidmanip.simulator import GraphSettings, LearnedSimulator, gravity_tensor, make_graph, prepare_meshes
 from fluidmanip import checkpoint as C
+from fluidmanip.atomic import remove_stale_temporaries
+from fluidmanip.files import write_text
 from fluidmanip.training.config import TrainConfig
 
 
@@ -162,6 +164,35 @@ def validate(model, valid: EpisodeSet, settings: GraphSettings, cfg: TrainConfig
     return {"one_step_mse": one_step, "rollout_chamfer_m": float(np.mean(chamfer_curve(pred, pos)))}
 
 
+def _check_resumable(path: Path, ckpt: dict, cfg: TrainConfig, model_args: dict, graph: dict, world: int) -> None:
+    """Raise ConfigError unless ``cfg`` builds the network and graphs the checkpoint at ``path`` was trained with."""
+    import json
+
+    def plain(d: dict) -> dict:  # tuples vs lists, as a checkpoint stores them
+        return json.loads(json.dumps(d))
+
+    saved = ckpt.get("config", {})
+    diffs = []
+    if ckpt["variant"] != cfg.model:
+        diffs.append(f"model {ckpt['variant']!r} (now {cfg.model!r})")
+    for old, new in ((ckpt["model_args"], model_args), (ckpt["graph"], graph)):
+        old, new = plain(old), plain(new)
+        diffs += [f"{k} {old.get(k)!r} (now {new.get(k)!r})" for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+    if diffs:
+        names = [k for k in to_dict(cfg) if saved.get(k) != to_dict(cfg)[k] and k not in ("steps", "out")]
+        hint = f" (config keys that differ: {', '.join(names)})" if names else ""
+        raise ConfigError(f"--resume: {path} was trained with {'; '.join(diffs[:4])}{hint}; resume with the run's own "
+                          f"settings ({path.parent / 'config.yaml'}) or start a new run in another out")
+    for key in ("optimizer", "step", "rng"):
+        if key not in ckpt:
+            raise ConfigError(f"--resume: {path} holds no {key!r} (a model-only checkpoint); start a new run in another out")
+    if len(ckpt["rng"]) != world:
+        raise ConfigError(f"--resume: {path} was written by {len(ckpt['rng'])} process(es), this run has {world}; "
+                          "resume with the same number of processes")
+    if int(ckpt.get("step", 0)) > cfg.steps:
+        raise ConfigError(f"--resume: {path} is at step {ckpt['step']}, past steps = {cfg.steps}; raise steps to continue")
+
+
 @dataclass
 class TrainResult:
     checkpoint: Path  # the last checkpoint written
@@ -181,23 +212,38 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         raise ConfigError(f"drift must be >= 0 (spacings per frame), got {cfg.drift}")
     if not 0.0 <= cfg.noise_correction <= 1.0:
         raise ConfigError(f"noise_correction must lie in [0, 1], got {cfg.noise_correction}")
-    rank, world = _distributed()
-    device = _device(cfg)
     out = Path(cfg.out)
     ckpt_path = out / "checkpoint.pt"
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "config.yaml").write_text(dump_yaml(cfg))
+    # Nothing in OUT is touched until every check has passed: a refused run leaves the folder as it was.
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"out {out} is a file, not a folder; choose another out")
+    if ckpt_path.exists() and not resume:
+        raise ConfigError(f"{out} already holds a run ({ckpt_path}); add --resume to continue it, "
+                          "or choose another out (--set out=...)")
+    if resume and not ckpt_path.exists():
+        raise ConfigError(f"--resume: there is no {ckpt_path} to continue; drop --resume to start a new run there")
+    rank, world = _distributed()
+    device = _device(cfg)
     episodes = EpisodeSet(list(cfg.train), device, cfg.max_episodes)
     valid = EpisodeSet([cfg.valid], device, 1) if cfg.valid else None
+    if valid is not None and abs(valid.spacing - episodes.spacing) > 1e-12:
+        raise ConfigError(f"valid {cfg.valid} has particle spacing {valid.spacing} m, the training data "
+                          f"{episodes.spacing} m; validate on data of the training spacing")
     settings = settings_for(cfg, episodes.spacing, episodes.gravity_frame)
+    model_args = model_args_for(cfg, settings)
+    ckpt = C.load(ckpt_path) if resume else None
+    if ckpt is not None:
+        _check_resumable(ckpt_path, ckpt, cfg, model_args, asdict(settings), world)
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(ckpt_path)
+        write_text(out / "config.yaml", dump_yaml(cfg))
     for eps in [e for e in (episodes, valid) if e is not None]:
         prepared: dict[int, object] = {}  # episodes of one scene layout share their meshes
         for m in eps.meshes:
             if id(m) not in prepared:
                 prepared[id(m)] = prepare_meshes(settings, m)
         eps.meshes = [prepared[id(m)] for m in eps.meshes]
-    model_args = model_args_for(cfg, settings)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, **model_args).to(device)
     noise_std = cfg.noise * episodes.spacing
@@ -205,10 +251,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     rng = np.random.default_rng([cfg.seed, rank])
     gen = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
     step = 0
-    if resume and ckpt_path.exists():
-        ckpt = C.load(ckpt_path)
-        if ckpt.get("config", {}).get("model") != cfg.model:
-            raise ConfigError(f"{ckpt_path} was trained as {ckpt['config'].get('model')!r}, not {cfg.model!r}")
+    if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         step = int(ckpt["step"])

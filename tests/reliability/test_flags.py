@@ -1,0 +1,51 @@
+"""``rollout --project-crossings / --no-project-crossings``: the checkpoint's setting unless told otherwise."""
+
+import pytest
+import torch
+
+
+@pytest.fixture
+def projecting_checkpoint(work):
+    """The tiny checkpoint with the crossing projection baked into its graph settings, as the demo model has it."""
+    ckpt = torch.load(work / "run/checkpoint.pt", weights_only=True)
+    ckpt["graph"]["crossing_offset"] = 0.003
+    path = work / "projecting.pt"
+    torch.save(ckpt, path)
+    return path
+
+
+@pytest.mark.parametrize("flag, offset", [(None, 0.003), ("--project-crossings", 0.003), ("--no-project-crossings", 0.0)])
+def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, offset):
+    from fluidmanip import checkpoint as C
+
+    seen = {}
+    real = C.simulator_from_checkpoint
+
+    def spy(*a, **k):
+        sim, ckpt = real(*a, **k)
+        seen["offset"] = sim.settings.crossing_offset
+        return sim, ckpt
+
+    monkeypatch.setattr(C, "simulator_from_checkpoint", spy)
+    args = ["rollout", "--checkpoint", projecting_checkpoint, "--data", work / "tiny.h5", "--out", work / "roll.h5", "--quiet"]
+    code, _, err = cli(*args, *([flag] if flag else []))
+    assert code == 0, err
+    assert seen["offset"] == pytest.approx(offset)
+
+
+def test_projection_can_be_turned_on_for_a_checkpoint_without_it(work, cli, monkeypatch):
+    from fluidmanip import checkpoint as C
+
+    seen = {}
+    real = C.simulator_from_checkpoint
+
+    def spy(*a, **k):
+        sim, ckpt = real(*a, **k)
+        seen["offset"] = sim.settings.crossing_offset
+        return sim, ckpt
+
+    monkeypatch.setattr(C, "simulator_from_checkpoint", spy)
+    code, _, err = cli("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out",
+                       work / "roll.h5", "--quiet", "--project-crossings")
+    assert code == 0, err
+    assert seen["offset"] == pytest.approx(0.5 * 0.006)
