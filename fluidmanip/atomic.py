@@ -21,6 +21,7 @@ import os
 import re
 import shutil
 import socket
+import sys
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -93,17 +94,49 @@ _FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 def is_no_space(exc: BaseException) -> bool:
-    """Whether ``exc`` says the disk, a quota or the file-size limit is full (HDF5 reports it only in its text)."""
+    """Whether ``exc`` says the disk, a quota or the file-size limit is full (HDF5 reports it only in its text,
+    sometimes as a RuntimeError)."""
     if isinstance(exc, NoSpaceError):
         return True
-    if not isinstance(exc, OSError):
+    if not isinstance(exc, (OSError, RuntimeError)):
         return False
-    return exc.errno in _FULL or any(f"errno = {e}," in str(exc) for e in _FULL)
+    return getattr(exc, "errno", None) in _FULL or any(f"errno = {e}," in str(exc) for e in _FULL)
+
+
+@contextlib.contextmanager
+def _collect_write_failures() -> Iterator[list]:
+    """Collect (and keep off stderr) the no-space errors raised where Python cannot propagate them.
+
+    HDF5 meets a full disk mostly while h5py frees an object (flushing its metadata), where the error
+    becomes an "Exception ignored" print and the writer carries on; the list tells the caller it failed.
+    """
+    seen: list[BaseException] = []
+    unraisable, excepthook = sys.unraisablehook, sys.excepthook
+
+    def on_unraisable(info):
+        if info.exc_value is not None and is_no_space(info.exc_value):
+            seen.append(info.exc_value)
+        else:
+            unraisable(info)
+
+    def on_print(kind, value, tb):  # Cython prints such an error's traceback through sys.excepthook first
+        if value is not None and is_no_space(value):
+            seen.append(value)
+        else:
+            excepthook(kind, value, tb)
+
+    sys.unraisablehook, sys.excepthook = on_unraisable, on_print
+    try:
+        yield seen
+    finally:
+        sys.unraisablehook, sys.excepthook = unraisable, excepthook
 
 
 def _errno_text(exc: BaseException) -> str:
     code = getattr(exc, "errno", None)
-    return os.strerror(code) if code else "no space left on device"
+    if code is None:
+        code = next((e for e in _FULL if f"errno = {e}," in str(exc)), errno.ENOSPC)
+    return os.strerror(code)
 
 
 @contextlib.contextmanager
@@ -111,24 +144,27 @@ def atomic_file(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path for ``path``; on success it replaces ``path``, on failure it is removed.
 
     ``suffix`` ends the temporary name, for writers that pick a format by extension (``".vtu"``).
-    A full disk (or quota, or file-size limit) raises :class:`FluidmanipError` naming ``path``;
-    the earlier ``path``, if any, is left as it was.
+    A full disk (or quota, or file-size limit) raises :class:`NoSpaceError` naming ``path``, also when
+    the writer (HDF5) only reported it where it could not raise; the earlier ``path``, if any, is left as it was.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_prefix(path), suffix=".tmp" + suffix)
     os.close(fd)
-    try:
-        yield Path(tmp)
-        _plain_mode(tmp, directory=False)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        if is_no_space(exc) and not isinstance(exc, NoSpaceError):
-            raise NoSpaceError(f"no space left to write {path} ({_errno_text(exc)}); "
-                                  "nothing was written and any earlier file is kept: free some space and rerun") from exc
-        raise
+    with _collect_write_failures() as failures:
+        try:
+            yield Path(tmp)
+            if failures:
+                raise failures[0]
+            _plain_mode(tmp, directory=False)
+            os.replace(tmp, path)
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
+            if (failures or is_no_space(exc)) and not isinstance(exc, NoSpaceError):
+                raise NoSpaceError(f"no space left to write {path} ({_errno_text(failures[0] if failures else exc)}); "
+                                   "nothing was written and any earlier file is kept: free some space and rerun") from exc
+            raise
 
 
 @contextlib.contextmanager
@@ -155,7 +191,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
         if is_no_space(exc) and not isinstance(exc, NoSpaceError):
             raise NoSpaceError(f"no space left to write {path} ({_errno_text(exc)}); "
-                                  "nothing was written: free some space and rerun") from exc
+                               "nothing was written: free some space and rerun") from exc
         raise
 
 
