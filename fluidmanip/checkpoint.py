@@ -11,12 +11,13 @@ corrupt, non-finite or mismatched checkpoint into a :class:`DataError` that name
 
 from __future__ import annotations
 
+import errno
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
-from fluidmanip.atomic import atomic_file, remove_stale_temporaries, require_space
+from fluidmanip.atomic import atomic_file, free_bytes, remove_stale_temporaries, require_space
 from fluidmanip.errors import DataError, FluidmanipError, NonFiniteError
 from fluidmanip.models.registry import build_model
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
@@ -52,13 +53,16 @@ def save(path: str | Path, **content) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path)
     # Tensors plus a margin for the pickled config, generator states and the zip container.
-    require_space(path, int(_tensor_bytes(content) * 1.05) + (1 << 20), "checkpoint")
+    size = int(_tensor_bytes(content) * 1.05) + (1 << 20)
+    require_space(path, size, "checkpoint")
     with atomic_file(path) as tmp:
         try:
             torch.save(content, tmp)
-        except RuntimeError as exc:  # torch reports a failed write as RuntimeError, not OSError
-            if "write" in str(exc).lower():
-                raise OSError(28, f"writing {path} failed ({str(exc).splitlines()[0]})") from exc
+        except RuntimeError as exc:
+            # torch's zip writer reports a failed write as a RuntimeError with no errno (its text varies):
+            # when the room has run out meanwhile, that was the cause.
+            if free_bytes(path.parent) < size:
+                raise OSError(errno.ENOSPC, f"writing {path} failed ({str(exc).splitlines()[0]})") from exc
             raise
 
 

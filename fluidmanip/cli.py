@@ -19,6 +19,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from fluidmanip.errors import ConfigError, FluidmanipError, NoSpaceError  # noqa: E402
+from fluidmanip.files import write_json  # noqa: E402
 
 DEBUG_ENV = "FLUIDMANIP_DEBUG"
 
@@ -96,10 +97,13 @@ def _warp_device(name: str) -> str:
 def _solver_params(args):
     from dataclasses import replace
 
-    from fluidmanip.config import load_yaml
+    from fluidmanip.config import load_yaml, to_dict
     from fluidmanip.groundtruth.params import PBFParams
 
     params = load_yaml(PBFParams, args.solver_config) if args.solver_config else PBFParams()
+    nan = [k for k, v in to_dict(params).items() if isinstance(v, float) and v != v]
+    if nan:
+        raise ConfigError(f"{args.solver_config}: {', '.join(nan)} is NaN; give a number")
     if args.spacing is not None:
         try:
             params = replace(params, spacing=args.spacing)
@@ -195,6 +199,9 @@ def cmd_export(args) -> int:
 def cmd_import(args) -> int:
     from fluidmanip.interop.importer import import_episodes
 
+    if args.out.exists():
+        raise FluidmanipError(f"--out {args.out} exists; import writes a new episode file: choose another --out or remove it")
+
     summary = import_episodes(args.sources, args.scene, args.out, pattern=args.pattern, dt=args.dt, scale=args.scale,
                               up=args.up, spacing=args.spacing, frames=args.frames)
     print(json.dumps(summary))
@@ -246,6 +253,10 @@ def cmd_rollout(args) -> int:
     ckpt = load(args.checkpoint)
     with EpisodeFile(args.data) as ef:
         spacing = float(ef.meta["spacing"])
+        lengths = [g["positions"].shape[0] for g in (ef.f["episodes"][n] for n in ef.names) if "positions" in g]
+    if args.frames is not None and lengths and args.frames > max(lengths):
+        print(f"warning: --frames {args.frames} is longer than every episode of {args.data} ({max(lengths)} frames at "
+              "most); each is rolled out to its end", file=sys.stderr)
     trained = ckpt.get("spacing")
     if trained is not None and abs(float(trained) - spacing) > 1e-9 * max(spacing, 1.0):
         raise ConfigError(f"{args.checkpoint} was trained on particles {float(trained) * 1e3:g} mm apart, {args.data} "
@@ -316,10 +327,7 @@ def cmd_benchmark_step(args) -> int:
         get_variant(m)
     result = benchmark(models, args.sizes, args.latent, args.steps, args.device, args.repeats)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(json.dumps(result, indent=1))
-        os.replace(tmp, args.out)
+        write_json(args.out, result)
     print(table(result))
     return 0
 
@@ -328,8 +336,7 @@ def cmd_benchmark_radii(args) -> int:
     from fluidmanip.evaluation.radii import plot_radius_study, radius_study
 
     result = radius_study(args.data, episodes=args.episodes)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "radii.json").write_text(json.dumps(result, indent=1))
+    write_json(args.out / "radii.json", result)
     plot_radius_study(result, args.out / "radii.png")
     for r, n in zip(result["r_l_spacings"], result["mean_liquid_neighbours"]):
         print(f"r_l = {r:.2f} s: {n:.1f} neighbours")
@@ -501,12 +508,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="replace a config entry, e.g. --set model=gns --set out=runs/small/gns (repeatable)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    t.add_argument("--nproc-per-node", type=int, default=1, help="processes (GPUs) per node, launched with torchrun")
-    t.add_argument("--nnodes", type=int, default=1)
-    t.add_argument("--node-rank", type=int, default=0)
+    t.add_argument("--nproc-per-node", type=_at_least(1), default=1, help="processes (GPUs) per node, launched with torchrun")
+    t.add_argument("--nnodes", type=_at_least(1), default=1)
+    t.add_argument("--node-rank", type=_at_least(0), default=0)
     t.add_argument("--master-addr", default="127.0.0.1")
     t.add_argument("--master-port", type=int, default=29500)
-    t.add_argument("--stop-after", type=int, default=None, help="end this run after N total steps (resume later)")
+    t.add_argument("--stop-after", type=_at_least(1), default=None, help="end this run after N total steps (resume later)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)
 
@@ -531,13 +538,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--models", default=None, help="comma-separated model labels, e.g. full,ablated,gns,mgn,mgn_star")
     ev.add_argument("--checkpoints", default=None, help="comma-separated checkpoints, one per model")
     ev.add_argument("--data-dir", type=Path, default=Path("data/suite"), help="where the suite's test sets live")
-    ev.add_argument("--episodes", type=int, default=10, help="episodes per test set (paper: 120)")
+    ev.add_argument("--episodes", type=_at_least(1), default=10, help="episodes per test set (paper: 120)")
     ev.add_argument("--sets", default=None, help="suite: comma-separated test-set names to run (default: all), e.g. Rotation,Wine-Beaker")
     ev.add_argument("--seed", type=int, default=2, help="test-set seed (training sets use 1)")
-    ev.add_argument("--frames", type=int, default=None, help="frames per episode (default 415)")
+    ev.add_argument("--frames", type=_at_least(1), default=None, help="frames per episode (default 415)")
     ev.add_argument("--rollout-frames", type=int, default=None,
                     help="suite: roll out only the first N frames of each test episode (default: all)")
-    ev.add_argument("--workers", type=int, default=1)
+    ev.add_argument("--workers", type=_at_least(1), default=1)
     ev.add_argument("--device", default="cpu")
     ev.add_argument("--videos", action="store_true", help="also write a ground truth | models mp4 of each snapshot set")
     ev.add_argument("--project-crossings", action="store_true",
@@ -552,10 +559,10 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="what", required=True)
     bs = bsub.add_parser("step", help="ms per learned step (graph + network) and peak memory vs particle count")
     bs.add_argument("--models", default="full,ablated", help="comma-separated registry names")
-    bs.add_argument("--sizes", type=int, nargs="*", default=[1000, 2000, 4000, 8000, 16000])
-    bs.add_argument("--latent", type=int, default=128)
-    bs.add_argument("--steps", type=int, default=10, help="processor blocks")
-    bs.add_argument("--repeats", type=int, default=3)
+    bs.add_argument("--sizes", type=_at_least(1), nargs="*", default=[1000, 2000, 4000, 8000, 16000])
+    bs.add_argument("--latent", type=_at_least(1), default=128)
+    bs.add_argument("--steps", type=_at_least(1), default=10, help="processor blocks")
+    bs.add_argument("--repeats", type=_at_least(1), default=3)
     bs.add_argument("--device", default="cpu")
     bs.add_argument("--out", type=Path, default=None, help="JSON output file")
     bs.set_defaults(func=cmd_benchmark_step)
@@ -563,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     br = bsub.add_parser("radii", help="connectivity against r_l and r_ol (the paper's Figure 10)")
     br.add_argument("data", type=Path)
     br.add_argument("--out", type=Path, default=Path("results/radii"))
-    br.add_argument("--episodes", type=int, default=3)
+    br.add_argument("--episodes", type=_at_least(1), default=3)
     br.set_defaults(func=cmd_benchmark_radii)
 
     c = sub.add_parser("control", help="control through the learned model")
@@ -572,10 +579,10 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--target", type=float, required=True, help="fill level, fraction of the cup's volume")
     cp.add_argument("--checkpoint", type=Path, required=True)
     cp.add_argument("--out", type=Path, default=Path("results/pour"))
-    cp.add_argument("--frames", type=int, default=300)
-    cp.add_argument("--horizon", type=int, default=30)
-    cp.add_argument("--replan", type=int, default=5)
-    cp.add_argument("--iterations", type=int, default=8)
+    cp.add_argument("--frames", type=_at_least(1), default=300)
+    cp.add_argument("--horizon", type=_at_least(1), default=30)
+    cp.add_argument("--replan", type=_at_least(1), default=5)
+    cp.add_argument("--iterations", type=_at_least(1), default=8)
     cp.add_argument("--seed", type=int, default=0)
     cp.add_argument("--outflow-horizon", type=int, default=20,
                     help="frames the predicted return-upright rollout runs on once the jug is upright")
@@ -604,14 +611,14 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--project-crossings", action="store_true", help="cement-mixer: roll every model out with the crossing projection")
     x.add_argument("--checkpoints", required=True, help="name=path pairs, e.g. paper=runs/full/checkpoint.pt,ours=runs/sv/checkpoint.pt")
     x.add_argument("--out", type=Path, default=Path("results/experiments"))
-    x.add_argument("--episodes", type=int, default=2)
-    x.add_argument("--frames", type=int, default=None)
+    x.add_argument("--episodes", type=_at_least(1), default=2)
+    x.add_argument("--frames", type=_at_least(1), default=None)
     x.add_argument("--speeds", type=float, nargs="*", default=[1.0, 2.0, 4.0, 8.0], help="tilt speeds, multiples of training")
     x.set_defaults(func=cmd_experiment)
 
     d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     d.add_argument("--out", default="demo-out")
-    d.add_argument("--frames", type=int, default=240)
+    d.add_argument("--frames", type=_at_least(1), default=240)
     d.add_argument("--seed", type=int, default=7)
     d.add_argument("--checkpoint", type=Path, default=None, help="a model checkpoint (default: the shipped demo model)")
     d.add_argument("--no-video", action="store_true")

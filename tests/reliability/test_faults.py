@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 
@@ -72,12 +73,15 @@ def test_generate_on_a_full_disk(work):
 
 
 @pytest.mark.slow
-def test_train_on_a_full_disk_keeps_the_last_checkpoint(work):
+@pytest.mark.parametrize("checked", [True, False], ids=["checked-before", "met-midway"])
+def test_train_on_a_full_disk_keeps_the_last_checkpoint(work, checked):
     (work / "t.yaml").write_text(f"train: [{work / 'tiny.h5'}]\nout: {work / 'run'}\nlatent: 8\nprocessor_steps: 1\n"
                                  "steps: 4\nbatch_size: 1\nstats_samples: 4\ncheckpoint_every: 1\nvalid_every: 0\n")
     before = fingerprint(work / "run" / "checkpoint.pt")
-    line = _one_error_line(_run_limited(("train", "--config", work / "t.yaml", "--resume", "--quiet"), 100_000, work), 1)
-    assert "checkpoint" in line
+    prelude = "" if checked else "import fluidmanip.checkpoint as C\nC.require_space = lambda *a, **k: None\n"
+    line = _one_error_line(_run_limited(("train", "--config", work / "t.yaml", "--resume", "--quiet"), 20_000, work,
+                                        prelude), 1)
+    assert "checkpoint" in line and ("needs up to" if checked else "no space left") in line
     assert fingerprint(work / "run" / "checkpoint.pt") == before and not _no_temporaries(work / "run")
 
 
@@ -128,6 +132,39 @@ def test_killing_generate_kills_its_workers_and_the_rerun_completes(work):
     r = subprocess.run(args, capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0 and '"complete": true' in r.stdout, r.stderr[-2000:]
     assert not _no_temporaries(work)
+    # The resumed file holds what an uninterrupted run writes, bit for bit.
+    from fluidmanip.data.episodes import EpisodeFile
+    from fluidmanip.data.generate import generate
+
+    generate(str(work / "long.yaml"), 3, 0, work / "reference.h5", progress=False)
+    with EpisodeFile(work / "long.h5") as a, EpisodeFile(work / "reference.h5") as b:
+        assert a.names == b.names == ["00000", "00001", "00002"]
+        for name in a.names:
+            assert np.array_equal(a.load(name).positions, b.load(name).positions), name
+
+
+@pytest.mark.slow
+def test_train_killed_resumes_from_its_last_checkpoint(work):
+    import torch
+
+    run = work / "new"
+    (work / "t.yaml").write_text(f"train: [{work / 'tiny.h5'}]\nout: {run}\nlatent: 8\nprocessor_steps: 1\nsteps: 5000\n"
+                                 "batch_size: 1\nstats_samples: 4\ncheckpoint_every: 5\nvalid_every: 0\nlog_every: 50\n")
+    args = [sys.executable, "-m", "fluidmanip.cli", "train", "--config", str(work / "t.yaml"), "--quiet"]
+    proc = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline and not (run / "checkpoint.pt").exists():
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (run / "checkpoint.pt").exists(), "no checkpoint was written before the kill"
+    step = torch.load(run / "checkpoint.pt", weights_only=True)["step"]
+    assert 0 < step < 5000
+    r = subprocess.run(args + ["--resume", "--stop-after", str(step + 10)], capture_output=True, text=True, env=ENV, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["step"] == step + 10
+    assert not _no_temporaries(run)
 
 
 def _dead_pid():

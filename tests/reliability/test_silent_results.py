@@ -258,3 +258,63 @@ def test_a_live_merge_lock_is_not_reported_complete(work, cli):
     code, stdout, err = cli("generate", "--scene", work / "tiny.yaml", "--episodes", "2", "--out", out, "--quiet")
     assert code == 0 and '"complete": false' in stdout and "holds the merge lock" in err
     assert not out.exists()
+
+
+def test_a_merge_that_runs_out_of_disk_releases_its_lock(work, cli, monkeypatch):
+    from fluidmanip.data import generate as G
+    from fluidmanip.errors import NoSpaceError
+
+    out, parts = _parts_left_by_a_killed_merge(work)
+    (parts / ".merge-lock").unlink()
+
+    def full(path, nbytes, what):
+        raise NoSpaceError(f"{what} {path} needs up to 1 MB, but only 0.0 MB can be written")
+
+    monkeypatch.setattr(G, "require_space", full)
+    r = cli("generate", "--scene", work / "tiny.yaml", "--episodes", "2", "--out", out, "--quiet")
+    assert_refused(r, 1, "merged file", "needs up to")
+    assert not out.exists() and len(list(parts.glob("episode_*.h5"))) == 2 and not (parts / ".merge-lock").exists()
+    monkeypatch.undo()
+    code, stdout, err = cli("generate", "--scene", work / "tiny.yaml", "--episodes", "2", "--out", out, "--quiet")
+    assert code == 0 and '"complete": true' in stdout and '"simulated": 0' in stdout, err
+
+
+def test_a_diverged_training_keeps_its_last_checkpoint(work):
+    from fluidmanip import checkpoint as C
+    from fluidmanip.errors import NonFiniteError
+
+    path = work / "run" / "checkpoint.pt"
+    before = fingerprint(work / "run")
+    with pytest.raises(NonFiniteError, match="training diverged at step 7"):
+        C.save(path, model={"w": torch.tensor([1.0, float("nan")])}, step=7)
+    assert fingerprint(work / "run") == before
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_a_pickle_payload_in_a_checkpoint_never_runs(work, cli):
+    marker = work / "ran"
+    torch.save({"model": {}, "variant": "full", "model_args": {}, "graph": {}, "x": _Payload(str(marker))}, work / "evil.pt")
+    r = cli("rollout", "--checkpoint", work / "evil.pt", "--data", work / "tiny.h5", "--out", work / "o.h5", "--quiet")
+    assert_refused(r, 2, "evil.pt", "not a readable fluidmanip checkpoint")
+    assert not marker.exists()
+
+
+def test_import_onto_an_existing_file(work, cli):
+    before = fingerprint(work)
+    r = cli("import", work, "--scene", work / "tiny.yaml", "--out", work / "tiny.h5")
+    assert_refused(r, 2, "exists")
+    assert fingerprint(work) == before
+
+
+def test_a_solver_config_with_nan(work, cli):
+    (work / "solver.yaml").write_text("relaxation: .nan\n")
+    r = cli("generate", "--scene", work / "tiny.yaml", "--solver-config", work / "solver.yaml", "--out", work / "o.h5", "--quiet")
+    assert_refused(r, 2, "relaxation is NaN")
+    assert not (work / "o.h5").exists()
