@@ -118,23 +118,72 @@ def test_interrupted_run_resumes(tmp_path, scene_file, monkeypatch):
         G.generate(str(scene_file), 5, 1, out, progress=False)
 
 
-def test_shards_split_and_the_last_merges(tmp_path, scene_file):
+def assert_same_file(a, b):
+    """Two HDF5 files hold the same tree: the same groups and datasets, every array equal in dtype, shape and
+    every element, and the same attributes everywhere (the root's, every mesh's and every episode's)."""
+
+    def tree(path):
+        items = {}
+        with h5py.File(path, "r") as f:
+            f.visititems(lambda name, obj: items.__setitem__(name, obj[()] if isinstance(obj, h5py.Dataset) else None))
+            attrs = {"/": dict(f.attrs)}
+            f.visititems(lambda name, obj: attrs.__setitem__(name, dict(obj.attrs)))
+        return items, attrs
+
+    (ia, aa), (ib, ab) = tree(a), tree(b)
+    assert sorted(ia) == sorted(ib)
+    for name, va in ia.items():
+        if va is not None:
+            assert va.dtype == ib[name].dtype and va.shape == ib[name].shape, name
+            np.testing.assert_array_equal(va, ib[name], err_msg=name)
+    assert sorted(aa) == sorted(ab)
+    for name in aa:
+        assert sorted(aa[name]) == sorted(ab[name]), name
+        for k, v in aa[name].items():
+            assert np.array_equal(np.asarray(v), np.asarray(ab[name][k])), (name, k)
+    return ia
+
+
+@pytest.fixture(scope="module")
+def serial_three(tmp_path_factory, scene_file):
+    """Three episodes generated one after another in this process: the reference for shards and workers."""
+    out = tmp_path_factory.mktemp("serial") / "serial.h5"
+    assert G.generate(str(scene_file), 3, 0, out, progress=False)["complete"]
+    return out
+
+
+def test_shards_split_and_the_last_merges(tmp_path, scene_file, serial_three):
     out = tmp_path / "s.h5"
     a = G.generate(str(scene_file), 3, 0, out, shard=(0, 2), progress=False)
     assert a["simulated"] == 2 and not a["complete"] and a["missing"] == [1] and not out.exists()
     b = G.generate(str(scene_file), 3, 0, out, shard=(1, 2), progress=False)
     assert b["simulated"] == 1 and b["complete"] and out.exists()
+    # The merged file is the serial run's, array for array and attribute for attribute.
+    items = assert_same_file(out, serial_three)
+    assert sum(k.endswith("/positions") for k in items) == 3
 
 
-def test_workers_run_in_parallel_processes(tmp_path, scene_file):
+def test_workers_run_in_parallel_processes(tmp_path, scene_file, serial_three):
     out = tmp_path / "w.h5"
-    s = G.generate(str(scene_file), 2, 0, out, workers=2, progress=False)
-    assert s["complete"] and s["simulated"] == 2
-    ref = tmp_path / "ref.h5"
-    G.generate(str(scene_file), 2, 0, ref, progress=False)
-    with E.EpisodeFile(out) as a, E.EpisodeFile(ref) as b:
-        for n in a.names:
-            np.testing.assert_array_equal(a.load(n).positions, b.load(n).positions)
+    s = G.generate(str(scene_file), 3, 0, out, workers=2, progress=False)
+    assert s["complete"] and s["simulated"] == 3
+    assert_same_file(out, serial_three)
+
+
+@pytest.mark.slow
+def test_shards_and_workers_reproduce_a_serial_run_of_a_family(tmp_path):
+    """A scene family draws every episode from its own seed, so an episode written under the wrong index or
+    seed shows: shards and parallel workers give the serial run's file exactly."""
+    serial, sharded, parallel = tmp_path / "serial.h5", tmp_path / "sharded.h5", tmp_path / "parallel.h5"
+    G.generate("translation", 2, 4, serial, frames=3, progress=False)
+    for i in (1, 0):
+        G.generate("translation", 2, 4, sharded, frames=3, shard=(i, 2), progress=False)
+    G.generate("translation", 2, 4, parallel, frames=3, workers=2, progress=False)
+    with E.EpisodeFile(serial) as ef:
+        eps = [ef.load(n) for n in ef.names]
+    assert len(eps) == 2 and not np.array_equal(eps[0].poses, eps[1].poses)
+    assert_same_file(sharded, serial)
+    assert_same_file(parallel, serial)
 
 
 def test_foreign_and_corrupt_files_are_rejected(tmp_path):
