@@ -39,6 +39,8 @@ where the forecast is expected to reach it, and the plan is cut there.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Callable
 
 import numpy as np
 import torch
@@ -144,16 +146,56 @@ def _step(sim: LearnedSimulator, meshes, hist, pose_hist, control):
     return advance(sim.model, sim.settings, meshes, hist, pose_hist, control)
 
 
+class Stage(IntEnum):
+    """The two stages of a pour; each has its cost (:data:`STAGE_COSTS`)."""
+
+    FILL = 1  # tilt toward the cup until the (forecast) fill reaches the target
+    RETURN = 2  # bring the jug back upright
+
+
+StageCost = Callable[..., torch.Tensor]
+"""``cost(total, x, jug_pose, theta, target_world, settings) -> total``: adds one frame's term to ``total`` (the
+particle positions ``x`` ``[N, 3]`` after the frame, the jug's pose ``[7]`` and tilt there, the stage-1 attractor)."""
+
+STAGE_COSTS: dict[int, StageCost] = {}
+
+
+def stage_cost(stage: Stage):
+    """Register the per-frame cost of ``stage``: a new cost is one decorated function."""
+
+    def register(fn: StageCost) -> StageCost:
+        STAGE_COSTS[int(stage)] = fn
+        return fn
+
+    return register
+
+
+@stage_cost(Stage.FILL)
+def fill_cost(total, x, jug_pose, theta, target_world, settings: MPCSettings):
+    """Mean squared distance of the liquid to the rim point nearest the cup, plus the tilt-progress term."""
+    total = total + torch.mean(torch.sum((x - target_world) ** 2, -1))
+    if settings.tilt_weight:
+        total = total + settings.tilt_weight * (settings.max_angle - theta)
+    return total
+
+
+@stage_cost(Stage.RETURN)
+def return_cost(total, x, jug_pose, theta, target_world, settings: MPCSettings):
+    """The squared tilt: back upright."""
+    return total + theta**2
+
+
 def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Tensor, others: torch.Tensor, pose0: torch.Tensor,
                  task: PourTask, alpha: torch.Tensor, theta0, omega0, stage: int, settings: MPCSettings):
     """Cost of applying ``alpha`` ``[H]`` from the state (``hist`` ``[H+1, N, 3]``, ``pose_hist`` ``[H, Q, 7]``).
 
-    ``others`` ``[H, Q, 7]`` holds every object's poses over the horizon (the jug's are replaced).
-    Returns ``(cost, final positions [N, 3])``.
+    ``others`` ``[H, Q, 7]`` holds every object's poses over the horizon (the jug's are replaced); the
+    per-frame term is the stage's (:data:`STAGE_COSTS`). Returns ``(cost, final positions [N, 3])``.
     """
     theta, _ = integrate_angles(alpha, theta0, omega0, settings.max_angle, rate_limit(settings, stage))
     jug = tilt_poses(pose0, task, theta)
     target_b = torch.as_tensor(task.target, dtype=alpha.dtype, device=alpha.device)
+    per_frame = STAGE_COSTS[int(stage)]
     cost = settings.smooth * torch.sum(alpha**2)
     for t in range(alpha.shape[0]):
         control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
@@ -162,12 +204,7 @@ def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Ten
                                          use_reentrant=False)
         else:
             hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
-        if stage == 1:
-            cost = cost + torch.mean(torch.sum((hist[-1] - TP.apply(jug[t], target_b)) ** 2, -1))
-            if settings.tilt_weight:
-                cost = cost + settings.tilt_weight * (settings.max_angle - theta[t])
-        else:
-            cost = cost + theta[t] ** 2
+        cost = per_frame(cost, hist[-1], jug[t], theta[t], TP.apply(jug[t], target_b), settings)
     return cost, hist[-1]
 
 
@@ -189,10 +226,174 @@ def _window(poses: torch.Tensor, start: int, length: int) -> torch.Tensor:
     return w
 
 
+class PourPlanner:
+    """Receding-horizon MPC of one pour, as a cycle of named stages per replanning (:meth:`run`):
+
+    1. :meth:`scheduled_switch` -- a switch scheduled inside the last segment falls due;
+    2. :meth:`forecast` -- stage 1 with ``predict_outflow``: "return upright now" rolled out, the switch decided;
+    3. :meth:`optimise` -- Adam on the horizon's accelerations through the learned model;
+    4. :meth:`apply` -- the first frames of the plan applied (to the model, or to the ``plant``), recorded, and
+       in closed loop the model's forecast of the same segment kept for calibration.
+
+    The arguments are :func:`run_mpc`'s.
+    """
+
+    def __init__(self, sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, fill_fn,
+                 settings: MPCSettings | None = None, plant=None, in_cup_fn=None, particle_fill: float | None = None):
+        self.sim, self.task, self.fill_fn, self.plant = sim, task, fill_fn, plant
+        self.in_cup_fn, self.particle_fill = in_cup_fn, particle_fill
+        self.settings = settings = settings or MPCSettings()
+        dev, dt = sim.device, sim.dtype
+        self.h = h = hist0.shape[0] - 1
+        self.poses = torch.as_tensor(poses, dtype=dt, device=dev)
+        self.pose0 = self.poses[h - 1, task.jug].clone()
+        self.hist = hist0.to(dev, dt)
+        self.pose_hist = self.poses[:h].clone()
+        gen = torch.Generator().manual_seed(settings.seed)
+        self.alpha = (torch.randn(settings.horizon, generator=gen, dtype=dt) * settings.init_scale).to(dev)
+        self.theta = torch.zeros((), dtype=dt, device=dev)
+        self.omega = torch.zeros((), dtype=dt, device=dev)
+        self.stage, self.switch = Stage.FILL, None
+        self.seg_pred, self.seg_meas = [], []  # fill increase per applied segment: the model's one-segment forecast, measured
+        self.switch_in = None  # frames of the current plan still to apply before stage 2 starts
+        self.prev_forecast = None  # (frame, forecast final fill) at the previous replanning
+        x0 = self.hist[-1].detach().cpu().numpy()
+        self.out_pos, self.out_theta, self.out_fill = [x0], [0.0], [float(fill_fn(x0))]
+        self.log = []
+
+    def gained(self, x_start: torch.Tensor, x_end: torch.Tensor) -> float:
+        """Fill added between two states of a forecast (arrivals in the cup when ``in_cup_fn`` is given)."""
+        a, b = x_start.detach().cpu().numpy(), x_end.detach().cpu().numpy()
+        if self.in_cup_fn is None:
+            return float(self.fill_fn(b)) - float(self.fill_fn(a))
+        return float(self.particle_fill) * float(np.sum(~self.in_cup_fn(a) & self.in_cup_fn(b)))
+
+    def scheduled_switch(self, f0: int) -> None:
+        """Start stage 2 when a switch scheduled inside the previous segment is due."""
+        if self.switch_in == 0:
+            self.stage, self.switch, self.switch_in = Stage.RETURN, f0, None
+            self.alpha = _first(return_profile(self.theta, self.omega, self.settings), self.settings.horizon)
+
+    def forecast(self, f0: int) -> dict:
+        """Stage 1: where the fill ends if the jug returns upright now; switch (or schedule it) when that reaches the
+        target. Returns the diagnostics logged for this replanning (empty when no forecast ran)."""
+        st, task = self.settings, self.task
+        if not (self.stage == Stage.FILL and st.predict_outflow and self.switch_in is None):
+            return {}
+        with torch.no_grad():
+            # Return upright now, then hold; where does the fill end once the liquid in flight has
+            # landed (``outflow_horizon`` more frames)?
+            back = return_profile(self.theta, self.omega, st)
+            n_h = back.shape[0]
+            _, x_end = rollout_cost(self.sim, self.hist, self.pose_hist, _window(self.poses, self.h + f0, n_h), self.pose0, task,
+                                    back, self.theta, self.omega, Stage.RETURN, st)
+            now = self.out_fill[-1]
+            calibrated = self.plant is not None and st.calibrate
+            gain = calibration_gain(self.seg_pred, self.seg_meas, st.gain_window, *st.gain_range) if calibrated else 1.0
+            # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
+            ready = not calibrated or sum(self.seg_meas) > 0.0
+            final = now + gain * self.gained(self.hist[-1], x_end)
+            # What waiting one more frame adds to the final fill: the forecast's growth per frame since the
+            # previous replanning, and at least the fill's own rise per frame over the last segment.
+            out_fill = self.out_fill
+            last = len(out_fill) - 1 - min(st.replan, len(out_fill) - 1)
+            flow_rate = (out_fill[-1] - out_fill[last]) / max(len(out_fill) - 1 - last, 1)
+            growth = flow_rate
+            if self.prev_forecast is not None and f0 > self.prev_forecast[0]:
+                growth = max(growth, (final - self.prev_forecast[1]) / (f0 - self.prev_forecast[0]))
+            self.prev_forecast = (f0, final)
+            if ready and final >= task.fill:
+                # Stage 2 starts from the return the forecast assumed, so what was forecast is what is done.
+                self.stage, self.switch, self.alpha = Stage.RETURN, f0, _first(back, st.horizon)
+            elif ready and st.split_switch and growth > 0.0 and final + st.replan * growth > task.fill:
+                self.switch_in = max(int(np.ceil((task.fill - final) / growth)), 1)
+            return {"gain": gain, "forecast_final": float(final), "growth": float(growth)}
+
+    def optimise(self, others: torch.Tensor) -> float:
+        """Adam on the horizon's accelerations; returns the last cost."""
+        st = self.settings
+        alpha = self.alpha.detach().requires_grad_(True)
+        opt = torch.optim.Adam([alpha], lr=st.lr)
+        for _ in range(st.iterations):
+            cost, _ = rollout_cost(self.sim, self.hist, self.pose_hist, others, self.pose0, self.task, alpha, self.theta,
+                                   self.omega, self.stage, st)
+            opt.zero_grad()
+            cost.backward()
+            opt.step()
+        self.alpha = alpha
+        return float(cost.detach())
+
+    def apply(self, others: torch.Tensor, k: int) -> None:
+        """Apply the plan's first ``k`` frames and record them; shift the plan."""
+        st, task, sim = self.settings, self.task, self.sim
+        dev, dt = sim.device, sim.dtype
+        with torch.no_grad():
+            th, om = integrate_angles(self.alpha, self.theta, self.omega, st.max_angle, rate_limit(st, self.stage))
+            jug = tilt_poses(self.pose0, task, th)
+            seg_hist, seg_pose, seg_fill, seg_controls = self.hist, self.pose_hist, self.out_fill[-1], []
+            seg_start = self.hist[-1]
+            hist, pose_hist = self.hist, self.pose_hist
+            for t in range(k):
+                control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
+                if self.plant is None:
+                    hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
+                else:
+                    seg_controls.append(control)
+                    x = torch.as_tensor(np.asarray(self.plant(control.cpu().numpy())), dtype=dt, device=dev)
+                    hist, pose_hist = torch.cat([hist[1:], x[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
+                self.out_pos.append(hist[-1].cpu().numpy())
+                self.out_theta.append(float(th[t]))
+                self.out_fill.append(float(self.fill_fn(self.out_pos[-1])))
+            self.hist, self.pose_hist = hist, pose_hist
+            if seg_controls and self.stage == Stage.FILL and st.calibrate and st.predict_outflow:
+                # What would the model have forecast for this segment from the same measured start?
+                for control in seg_controls:
+                    seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
+                self.seg_pred.append(max(self.gained(seg_start, seg_hist[-1]), 0.0))
+                self.seg_meas.append(max(self.out_fill[-1] - seg_fill, 0.0))
+            theta, omega = th[k - 1], om[k - 1]
+            if float(theta) >= st.max_angle or float(theta) <= -0.2:
+                omega = torch.zeros_like(omega)  # the jug stopped at its limit
+            # Past saturation the raw rate would wind up and stage 2 would need many plans to unwind it.
+            lim = rate_limit(st, self.stage)
+            self.theta, self.omega = theta, omega.clamp(-1.5 * lim, 1.5 * lim)
+            self.alpha = torch.cat([self.alpha[k:], torch.zeros(k, dtype=dt, device=dev)]).detach()
+
+    def run(self, frames: int, progress: bool = False) -> MPCResult:
+        """Plan and apply ``frames`` frames."""
+        st = self.settings
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=frames, desc=f"mpc fill {self.task.fill:.2f}", unit="frame")
+        f0 = 0
+        while f0 < frames:
+            others = _window(self.poses, self.h + f0, st.horizon)
+            self.scheduled_switch(f0)
+            diag = self.forecast(f0)
+            cost = self.optimise(others)
+            self.log.append({"frame": f0, "stage": int(self.stage), "cost": cost, **diag})
+            k = min(st.replan, frames - f0, self.switch_in or st.replan)
+            self.apply(others, k)
+            if self.switch_in is not None:
+                self.switch_in -= k
+            if self.stage == Stage.FILL and not st.predict_outflow and self.out_fill[-1] >= self.task.fill:
+                self.stage, self.switch = Stage.RETURN, f0 + k
+            f0 += k
+            if bar is not None:
+                bar.update(k)
+        if bar is not None:
+            bar.close()
+        angles = np.array(self.out_theta)
+        jug_poses = tilt_poses(self.pose0, self.task, torch.as_tensor(angles, dtype=self.sim.dtype, device=self.sim.device))
+        return MPCResult(jug_poses.cpu().numpy(), angles, np.array(self.out_fill), np.stack(self.out_pos), self.switch, self.log)
+
+
 def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task: PourTask, frames: int, fill_fn,
             settings: MPCSettings | None = None, progress: bool = False, plant=None, in_cup_fn=None,
             particle_fill: float | None = None) -> MPCResult:
-    """Plan and apply ``frames`` frames of jug accelerations.
+    """Plan and apply ``frames`` frames of jug accelerations (:class:`PourPlanner`).
 
     Without ``plant`` the plan is applied to the learned model itself (the paper's setting: the
     result is checked afterwards by replaying the controls open-loop). With ``plant`` — a callable
@@ -209,121 +410,7 @@ def run_mpc(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, task:
             at the end): the learned model lets some of the liquid already in the cup jitter out over its
             rim, which would otherwise read as negative outflow and delay the switch.
     """
-    settings = settings or MPCSettings()
-    dev, dt = sim.device, sim.dtype
-
-    def gained(x_start: torch.Tensor, x_end: torch.Tensor) -> float:
-        """Fill added between two states of a forecast."""
-        a, b = x_start.detach().cpu().numpy(), x_end.detach().cpu().numpy()
-        if in_cup_fn is None:
-            return float(fill_fn(b)) - float(fill_fn(a))
-        return float(particle_fill) * float(np.sum(~in_cup_fn(a) & in_cup_fn(b)))
-
-    h = hist0.shape[0] - 1
-    poses_t = torch.as_tensor(poses, dtype=dt, device=dev)
-    pose0 = poses_t[h - 1, task.jug].clone()
-    hist = hist0.to(dev, dt)
-    pose_hist = poses_t[:h].clone()
-    gen = torch.Generator().manual_seed(settings.seed)
-    alpha = (torch.randn(settings.horizon, generator=gen, dtype=dt) * settings.init_scale).to(dev)
-    theta = torch.zeros((), dtype=dt, device=dev)
-    omega = torch.zeros((), dtype=dt, device=dev)
-    stage, switch = 1, None
-    seg_pred, seg_meas = [], []  # fill increase per applied segment: the model's one-segment forecast, measured
-    switch_in = None  # frames of the current plan still to apply before stage 2 starts
-    prev_forecast = None  # (frame, forecast final fill) at the previous replanning
-    out_pos, out_theta, out_fill = [hist[-1].detach().cpu().numpy()], [0.0], [float(fill_fn(hist[-1].detach().cpu().numpy()))]
-    log = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=frames, desc=f"mpc fill {task.fill:.2f}", unit="frame")
-    f0 = 0
-    while f0 < frames:
-        others = _window(poses_t, h + f0, settings.horizon)
-        if switch_in == 0:
-            stage, switch, switch_in = 2, f0, None
-            alpha = _first(return_profile(theta, omega, settings), settings.horizon)
-        diag = {}
-        if stage == 1 and settings.predict_outflow and switch_in is None:
-            with torch.no_grad():
-                # Return upright now, then hold; where does the fill end once the liquid in flight has
-                # landed (``outflow_horizon`` more frames)?
-                back = return_profile(theta, omega, settings)
-                n_h = back.shape[0]
-                _, x_end = rollout_cost(sim, hist, pose_hist, _window(poses_t, h + f0, n_h), pose0, task, back, theta, omega, 2,
-                                        settings)
-                now = out_fill[-1]
-                calibrated = plant is not None and settings.calibrate
-                gain = calibration_gain(seg_pred, seg_meas, settings.gain_window, *settings.gain_range) if calibrated else 1.0
-                # Calibrated, the forecast is trusted only once the plant has shown some flow to check it on.
-                ready = not calibrated or sum(seg_meas) > 0.0
-                final = now + gain * gained(hist[-1], x_end)
-                # What waiting one more frame adds to the final fill: the forecast's growth per frame since the
-                # previous replanning, and at least the fill's own rise per frame over the last segment.
-                last = len(out_fill) - 1 - min(settings.replan, len(out_fill) - 1)
-                flow_rate = (out_fill[-1] - out_fill[last]) / max(len(out_fill) - 1 - last, 1)
-                growth = flow_rate
-                if prev_forecast is not None and f0 > prev_forecast[0]:
-                    growth = max(growth, (final - prev_forecast[1]) / (f0 - prev_forecast[0]))
-                prev_forecast = (f0, final)
-                if ready and final >= task.fill:
-                    # Stage 2 starts from the return the forecast assumed, so what was forecast is what is done.
-                    stage, switch, alpha = 2, f0, _first(back, settings.horizon)
-                elif ready and settings.split_switch and growth > 0.0 and final + settings.replan * growth > task.fill:
-                    switch_in = max(int(np.ceil((task.fill - final) / growth)), 1)
-                diag = {"gain": gain, "forecast_final": float(final), "growth": float(growth)}
-        alpha = alpha.detach().requires_grad_(True)
-        opt = torch.optim.Adam([alpha], lr=settings.lr)
-        for _ in range(settings.iterations):
-            cost, _ = rollout_cost(sim, hist, pose_hist, others, pose0, task, alpha, theta, omega, stage, settings)
-            opt.zero_grad()
-            cost.backward()
-            opt.step()
-        log.append({"frame": f0, "stage": stage, "cost": float(cost.detach()), **diag})
-        k = min(settings.replan, frames - f0, switch_in or settings.replan)
-        with torch.no_grad():
-            th, om = integrate_angles(alpha, theta, omega, settings.max_angle, rate_limit(settings, stage))
-            jug = tilt_poses(pose0, task, th)
-            seg_hist, seg_pose, seg_fill, seg_controls = hist, pose_hist, out_fill[-1], []
-            seg_start = hist[-1]
-            for t in range(k):
-                control = torch.cat([others[t, :task.jug], jug[t][None], others[t, task.jug + 1:]], 0)
-                if plant is None:
-                    hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
-                else:
-                    seg_controls.append(control)
-                    x = torch.as_tensor(np.asarray(plant(control.cpu().numpy())), dtype=dt, device=dev)
-                    hist, pose_hist = torch.cat([hist[1:], x[None]], 0), torch.cat([pose_hist[1:], control[None]], 0)
-                out_pos.append(hist[-1].cpu().numpy())
-                out_theta.append(float(th[t]))
-                out_fill.append(float(fill_fn(out_pos[-1])))
-            if seg_controls and stage == 1 and settings.calibrate and settings.predict_outflow:
-                # What would the model have forecast for this segment from the same measured start?
-                for control in seg_controls:
-                    seg_hist, seg_pose = _step(sim, sim.meshes, seg_hist, seg_pose, control)
-                seg_pred.append(max(gained(seg_start, seg_hist[-1]), 0.0))
-                seg_meas.append(max(out_fill[-1] - seg_fill, 0.0))
-            theta, omega = th[k - 1], om[k - 1]
-            if float(theta) >= settings.max_angle or float(theta) <= -0.2:
-                omega = torch.zeros_like(omega)  # the jug stopped at its limit
-            # Past saturation the raw rate would wind up and stage 2 would need many plans to unwind it.
-            lim = rate_limit(settings, stage)
-            omega = omega.clamp(-1.5 * lim, 1.5 * lim)
-            alpha = torch.cat([alpha[k:], torch.zeros(k, dtype=dt, device=dev)]).detach()
-        if switch_in is not None:
-            switch_in -= k
-        if stage == 1 and not settings.predict_outflow and out_fill[-1] >= task.fill:
-            stage, switch = 2, f0 + k
-        f0 += k
-        if bar is not None:
-            bar.update(k)
-    if bar is not None:
-        bar.close()
-    angles = np.array(out_theta)
-    jug_poses = tilt_poses(pose0, task, torch.as_tensor(angles, dtype=dt, device=dev)).cpu().numpy()
-    return MPCResult(jug_poses, angles, np.array(out_fill), np.stack(out_pos), switch, log)
+    return PourPlanner(sim, hist0, poses, task, fill_fn, settings, plant, in_cup_fn, particle_fill).run(frames, progress)
 
 
 def open_loop(sim: LearnedSimulator, hist0: torch.Tensor, poses: np.ndarray, jug: int, jug_poses: np.ndarray) -> np.ndarray:
