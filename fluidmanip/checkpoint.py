@@ -69,6 +69,8 @@ def save(path: str | Path, **content) -> None:
 def load(path: str | Path) -> dict:
     """The checkpoint at ``path`` (``weights_only=True``: no pickled code runs) with finite weights."""
     path = Path(path)
+    if path.is_dir():
+        raise DataError(f"checkpoint {path} is a folder; give the file, e.g. {path / 'checkpoint.pt'}")
     if not path.is_file():
         raise DataError(f"checkpoint {path} does not exist")
     try:
