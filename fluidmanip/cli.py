@@ -261,9 +261,11 @@ def cmd_rollout(args) -> int:
     if trained is not None and abs(float(trained) - spacing) > 1e-9 * max(spacing, 1.0):
         raise ConfigError(f"{args.checkpoint} was trained on particles {float(trained) * 1e3:g} mm apart, {args.data} "
                           f"has {spacing * 1e3:g} mm; the model's radii and statistics hold at its training spacing only")
-    # Default: the checkpoint's own setting; --project-crossings / --no-project-crossings say otherwise.
+    # Default: the checkpoint's own setting; --project-crossings turns the projection on (at the offset the
+    # checkpoint has, else half a spacing), --no-project-crossings off.
     overrides = {}
-    if args.project_crossings is True:
+    baked = float(ckpt["graph"].get("crossing_offset", 0.0) or 0.0)
+    if args.project_crossings is True and baked <= 0:
         overrides = {"crossing_offset": 0.5 * float(trained if trained is not None else spacing)}
     elif args.project_crossings is False:
         overrides = {"crossing_offset": 0.0}

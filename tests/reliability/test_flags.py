@@ -8,13 +8,13 @@ import torch
 def projecting_checkpoint(work):
     """The tiny checkpoint with the crossing projection baked into its graph settings, as the demo model has it."""
     ckpt = torch.load(work / "run/checkpoint.pt", weights_only=True)
-    ckpt["graph"]["crossing_offset"] = 0.003
+    ckpt["graph"]["crossing_offset"] = 0.002  # not the half spacing --project-crossings gives a checkpoint without it
     path = work / "projecting.pt"
     torch.save(ckpt, path)
     return path
 
 
-@pytest.mark.parametrize("flag, offset", [(None, 0.003), ("--project-crossings", 0.003), ("--no-project-crossings", 0.0)])
+@pytest.mark.parametrize("flag, offset", [(None, 0.002), ("--project-crossings", 0.002), ("--no-project-crossings", 0.0)])
 def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, offset):
     from fluidmanip import checkpoint as C
 
