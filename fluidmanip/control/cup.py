@@ -15,7 +15,7 @@ import numpy as np
 
 from fluidmanip.geometry import pose as P
 from fluidmanip.geometry.query import BodyMesh
-from fluidmanip.scenes.fill import classify_points, lattice
+from fluidmanip.scenes.seeding import classify_points, lattice
 
 
 def in_cup(body: BodyMesh, pose: np.ndarray, positions: np.ndarray) -> np.ndarray:

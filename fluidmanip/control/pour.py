@@ -59,7 +59,7 @@ class PourSetup:
 def setup_pour(checkpoint: Path, target: float, frames: int, seed: int = 0) -> PourSetup:
     """Stage 1, set-up: the pour scene for ``frames`` planned frames, settled once for both simulators."""
     from fluidmanip.checkpoint import simulator_from_checkpoint
-    from fluidmanip.control.fill import cavity_volume, fill_fraction, in_cup
+    from fluidmanip.control.cup import cavity_volume, fill_fraction, in_cup
     from fluidmanip.control.mpc import PourTask
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.graph.build import HISTORY

@@ -30,7 +30,7 @@ import trimesh
 from fluidmanip.geometry import pose as P
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import PBFSolver, simulate
-from fluidmanip.scenes.fill import lattice
+from fluidmanip.scenes.seeding import lattice
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
 
 G = 9.81
@@ -184,7 +184,7 @@ def _jitter(traj: np.ndarray, dt: float) -> np.ndarray:
 def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
     """Liquid at hydrostatic rest in an open 9.2 cm box: bulk density and acceleration jitter."""
     from fluidmanip.geometry.query import BodyMesh
-    from fluidmanip.scenes.fill import seed_liquid
+    from fluidmanip.scenes.seeding import seed_liquid
 
     box = open_box((0.092, 0.092, 0.1), 0.004)
     body = BodyMesh.from_trimesh(box)

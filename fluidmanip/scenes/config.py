@@ -27,7 +27,7 @@ from fluidmanip.config import from_dict, load_yaml
 from fluidmanip.errors import ConfigError
 from fluidmanip.geometry import pose as P
 from fluidmanip.geometry.query import BodyMesh
-from fluidmanip.scenes.fill import seed_liquid
+from fluidmanip.scenes.seeding import seed_liquid
 from fluidmanip.scenes.motions import make_motion
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from fluidmanip.control.fill import cavity_volume, fill_fraction, in_cup
+from fluidmanip.control.cup import cavity_volume, fill_fraction, in_cup
 from fluidmanip.evaluation.rotation import angular_velocity_curve
 from fluidmanip.geometry import pose as P
 from fluidmanip.geometry.query import BodyMesh
@@ -36,7 +36,7 @@ def test_angular_velocity_of_a_rigid_spin():
 
 def test_pour_scene_can_reach_the_highest_target():
     """The jug holds enough liquid to fill the cup past the 70 % target, and fits in the jug."""
-    from fluidmanip.control.fill import cavity_volume
+    from fluidmanip.control.cup import cavity_volume
     from fluidmanip.control.pour import pour_scene
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.scenes.config import build_scene

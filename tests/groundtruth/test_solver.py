@@ -10,7 +10,7 @@ from fluidmanip.geometry import pose as P
 from fluidmanip.geometry.query import BodyMesh, closest_points
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import PBFSolver, lattice_constants, simulate
-from fluidmanip.scenes.fill import classify_points, lattice, seed_liquid
+from fluidmanip.scenes.seeding import classify_points, lattice, seed_liquid
 from fluidmanip.scenes.motions import integrate_velocities
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
 
