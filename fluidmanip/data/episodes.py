@@ -243,7 +243,7 @@ def check_root(f: h5py.File, meta: dict, path: str | Path, kind: str = "episode"
     for k in ("dt", "spacing"):
         value = np.asarray(meta[k], dtype=np.float64)
         if value.shape != () or not np.isfinite(value) or value <= 0:
-            raise DataError(f"{path}: root attribute {k} = {meta[k]!r} is not a positive number")
+            raise DataError(f"{path}: root attribute {k} = {meta[k]} is not a positive number")
 
 
 class EpisodeFile:
@@ -296,6 +296,9 @@ def validate(path: str | Path, check_values: bool = True) -> tuple[dict, list[st
         for k in _ROOT_ATTRS:
             if k not in f.attrs:
                 problems.append(f"missing root attribute {k!r}")
+        for k in ("dt", "spacing"):
+            if k in meta and not (np.asarray(meta[k]).shape == () and np.isfinite(meta[k]) and meta[k] > 0):
+                problems.append(f"root attribute {k} = {meta[k]} is not a positive number")
         if "episodes" not in f:
             problems.append("missing group /episodes")
         if "meshes" not in f:

@@ -195,3 +195,12 @@ def test_a_real_process_prints_one_line_and_the_environment_variable_shows_the_t
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
     r = subprocess.run(args, capture_output=True, text=True, env=dict(ENV, FLUIDMANIP_DEBUG="1"))
     assert r.returncode != 0 and "Traceback" in r.stderr and "DataError" in r.stderr
+
+
+def test_a_file_with_a_zero_time_step(work, cli):
+    with h5py.File(work / "tiny.h5", "r+") as f:
+        f.attrs["dt"] = 0.0
+    code, _, err = cli("inspect", work / "tiny.h5")
+    assert code == 1 and "problem: root attribute dt = 0.0 is not a positive number" in err, err
+    r = cli("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out", work / "o.h5", "--quiet")
+    assert_refused(r, 2, "root attribute dt = 0.0 is not a positive number")
