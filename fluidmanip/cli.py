@@ -271,7 +271,7 @@ def cmd_rollout(args) -> int:
         overrides = {"crossing_offset": 0.0}
     sim, ckpt = simulator_from_checkpoint(args.checkpoint, device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
-                       episodes=args.episodes, frames=args.frames, progress=not args.quiet)
+                       episodes=args.episodes, frames=args.frames, progress=not args.quiet, stop_nonfinite=True)
     print(out)
     return 0
 

@@ -55,12 +55,13 @@ def simulate_scene(sim, scene, frames: int | None = None) -> np.ndarray:
 
 @torch.no_grad()
 def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
-            progress: bool = False) -> tuple[np.ndarray, float]:
+            progress: bool = False, stop_nonfinite: bool = False) -> tuple[np.ndarray, float]:
     """Predicted positions ``[T, N, 3]`` (the first H + 1 frames copied from ``positions``) and ms per step.
 
     ``sim`` must already hold the episode's meshes (``sim.set_meshes``). ``frames`` (at least 1; None: all)
-    caps the length at the episode's. A prediction that turns NaN or inf raises :class:`NonFiniteError`
-    naming the frame and how many particles, rather than carrying on with it.
+    caps the length at the episode's. ``stop_nonfinite``: a prediction that turns NaN or inf raises
+    :class:`NonFiniteError` naming the frame and how many particles, rather than carrying on with it (off:
+    the NaN stay in the result, as a training run's validation metric wants them).
     """
     frames = _frames(frames, len(positions))
     hist = torch.as_tensor(positions[:HISTORY + 1], dtype=torch.float32, device=sim.device)
@@ -76,14 +77,16 @@ def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fra
     for t in steps:
         state = sim.step(state, poses[t])
         out[t] = state.positions.cpu().numpy()
-        _check_finite(out[t], t)
+        if stop_nonfinite:
+            _check_finite(out[t], t)
     if sim.device.type == "cuda":
         torch.cuda.synchronize()
     ms = 1000.0 * (time.perf_counter() - t0) / max(frames - HISTORY - 1, 1)
     return out, ms
 
 
-def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None) -> np.ndarray:
+def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, frames: int | None = None,
+             stop_nonfinite: bool = False) -> np.ndarray:
     """Teacher-forced predictions ``[T, N, 3]``: frame t is one learned step from the true frames t-H-1 .. t-1
     (the first H + 1 frames copied). What a single step does to a true state, free of rollout drift.
 
@@ -97,7 +100,8 @@ def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fr
             hist = torch.as_tensor(positions[t - HISTORY - 1:t], dtype=sim.dtype, device=sim.device)
             state = sim.init_from(hist, torch.as_tensor(poses[t - HISTORY:t], dtype=sim.dtype, device=sim.device), t - 1)
             out[t] = sim.step(state, poses[t]).positions.cpu().numpy()
-            _check_finite(out[t], t)
+            if stop_nonfinite:
+                _check_finite(out[t], t)
     return out
 
 
@@ -149,11 +153,14 @@ def check_output(out: str | Path, data: str | Path, checkpoint: str | Path | Non
 
 def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, checkpoint: str = "", model_name: str = "",
                  episodes: list[int] | None = None, frames: int | None = None, progress: bool = True,
-                 teacher_forced: bool = False, kind: PredictorKind = PredictorKind.LEARNED) -> Path:
+                 teacher_forced: bool = False, kind: PredictorKind = PredictorKind.LEARNED,
+                 stop_nonfinite: bool = False) -> Path:
     """Roll ``sim`` out on episodes of ``data`` and write ground truth + predictions to ``out`` atomically.
 
     ``teacher_forced``: write one-step predictions from the true states (:func:`one_step`) instead of a rollout.
     ``kind``: what ``sim`` is (stored with every episode). ``episodes``: positions in the file, each in range.
+    ``stop_nonfinite``: a prediction that turns NaN or inf raises :class:`NonFiniteError` and nothing is written
+    (off: it is written as it is, for a suite's tables to show as nan).
 
     Raises :class:`DataError` before anything is written when ``out`` would replace ``data``, ``checkpoint`` or a
     file that is not a rollout file, when an episode position is out of range or ``data`` holds no complete
@@ -183,9 +190,9 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
                 sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
                                [o.plane for o in ep.objects])
                 if teacher_forced:
-                    pred, ms = one_step(sim, ep.positions, ep.poses, frames), float("nan")
+                    pred, ms = one_step(sim, ep.positions, ep.poses, frames, stop_nonfinite), float("nan")
                 else:
-                    pred, ms = rollout(sim, ep.positions, ep.poses, frames)
+                    pred, ms = rollout(sim, ep.positions, ep.poses, frames, stop_nonfinite=stop_nonfinite)
                 n = len(pred)
                 E.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,
                                 {k: v for k, v in ep.attrs.items() if k in ("seed", "config", "scene")})
