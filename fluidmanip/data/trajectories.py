@@ -35,7 +35,9 @@ class FrameReader:
     thread-safe, so give each thread its own.
     """
 
-    def __init__(self, dataset: h5py.Dataset, cached_chunks: int = 3):
+    def __init__(self, dataset: h5py.Dataset, cached_chunks: int = 3, allow_nonfinite: bool = False):
+        """``allow_nonfinite``: hand out NaN / inf as they are (a diverged prediction, shown up to where it
+        diverged) instead of raising :class:`DataError` for them (recorded data must be finite)."""
         if dataset.ndim != 3 or dataset.shape[2] != 3:
             raise DataError(f"{dataset.name} has shape {dataset.shape}, expected [T, N, 3]")
         self.dataset = dataset
@@ -44,6 +46,7 @@ class FrameReader:
         self.chunk = int(dataset.chunks[0]) if dataset.chunks else min(self.frames, 16)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self._keep = max(1, int(cached_chunks))
+        self._allow_nonfinite = allow_nonfinite
 
     def __len__(self) -> int:
         return self.frames
@@ -56,7 +59,7 @@ class FrameReader:
         block = self._cache.get(c)
         if block is None:
             block = np.asarray(self.dataset[c * self.chunk:(c + 1) * self.chunk], dtype=np.float32)
-            bad = E.first_nonfinite(block)
+            bad = None if self._allow_nonfinite else E.first_nonfinite(block)
             if bad is not None:
                 raise DataError(f"{self.dataset.file.filename}: {self.dataset.name} holds NaN or inf at frame "
                                 f"{c * self.chunk + bad}; run `fluidmanip inspect` on the file")
@@ -116,7 +119,7 @@ class EpisodeView:
         """A new :class:`FrameReader` over the ground truth or (``predicted``) the prediction."""
         if predicted and self.predicted is None:
             raise DataError(f"episode {self.name} has no predictions: give a rollout file (`fluidmanip rollout`)")
-        return FrameReader(self.predicted if predicted else self.positions, cached_chunks)
+        return FrameReader(self.predicted if predicted else self.positions, cached_chunks, allow_nonfinite=predicted)
 
 
 class TrajectoryFile:
