@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export OMP_WAIT_POLICY := PASSIVE
 
-.PHONY: demo test install benchmark clean
+.PHONY: demo test install benchmark clean mutants
 
 install: $(STAMP)
 
@@ -27,3 +27,10 @@ benchmark: $(STAMP)
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache
+
+# Mutation testing of the core modules on their fast tests (slow; not part of `make test`). Writes
+# results/mutants/README.md; MUTANTS=graph,windows runs only those groups (tests/mutation/mutants.toml).
+MUTMUT_VERSION := 3.8.1
+mutants: $(STAMP)
+	$(PY) -c "import mutmut" 2>/dev/null || $(PY) -m pip install --quiet mutmut==$(MUTMUT_VERSION)
+	nice -n 19 $(PY) tests/mutation/run.py $(if $(MUTANTS),--only $(MUTANTS))

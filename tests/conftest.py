@@ -1,4 +1,5 @@
 import os
+import pathlib
 import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -39,6 +40,9 @@ def tiny_dataset(tmp_path_factory):
     from fluidmanip.data.generate import generate
     from learned_fixtures import write_tiny_scene
 
+    cached = os.environ.get("FLUIDMANIP_TEST_TINY_DATASET")  # made once by `make mutants` for all its runs
+    if cached and os.path.isfile(cached):
+        return pathlib.Path(cached)
     d = tmp_path_factory.mktemp("tiny")
     scene = write_tiny_scene(d)
     generate(str(scene), 2, 0, d / "tiny.h5", progress=False)

@@ -1,0 +1,163 @@
+"""`make mutants`: mutation testing of the core modules with mutmut, on their fast tests.
+
+Each group of ``tests/mutation/mutants.toml`` runs in its own scratch copy of the tree (``fluidmanip/``,
+``tests/``, ``pyproject.toml``) under ``--work`` (default ``/tmp/fluidmanip-mutants``): mutmut mutates only the
+group's modules and runs only the group's tests, so nothing in the working tree changes while it runs. The tiny
+training dataset of the tests is generated once, from the unmutated tree, and reused by every group
+(``FLUIDMANIP_TEST_TINY_DATASET``, read by ``tests/conftest.py``).
+
+Writes ``results/mutants/mutants.json`` (per group: mutmut's counts, every mutant's status, survivors' diffs) and
+``results/mutants/README.md`` (kill rates, survivors with their justification from ``justified.toml``, what was
+not covered). ``--only a,b`` reruns those groups and keeps the others' last results.
+
+    python tests/mutation/run.py [--only graph,windows] [--children 2] [--work DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+OUT = ROOT / "results" / "mutants"
+MUTMUT = Path(sys.executable).with_name("mutmut")
+
+
+def tiny_dataset(work: Path) -> Path:
+    """The tests' tiny dataset, generated once from the unmutated tree."""
+    path = work / "tiny" / "tiny.h5"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        code = ("import sys; sys.path.insert(0, 'tests'); from pathlib import Path; "
+                "from learned_fixtures import write_tiny_scene; from fluidmanip.data.generate import generate; "
+                f"d = Path({str(path.parent)!r}); generate(str(write_tiny_scene(d)), 2, 0, d / 'tiny.h5', progress=False)")
+        subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+    return path
+
+
+def scratch_copy(group: dict, work: Path) -> Path:
+    d = work / group["name"]
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir(parents=True)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(ROOT / "fluidmanip", d / "fluidmanip", ignore=ignore)
+    shutil.copytree(ROOT / "tests", d / "tests", ignore=ignore)
+    shutil.copy(ROOT / "pyproject.toml", d / "pyproject.toml")
+    args = ["-p no:cacheprovider", "-q"] + [f"--deselect {t}" for t in group.get("deselect", [])]
+    lines = ["[mutmut]", "source_paths = fluidmanip/", "only_mutate ="] + [f"    {m}" for m in group["mutate"]]
+    lines += ["pytest_add_cli_args_test_selection ="] + [f"    {t}" for t in group["tests"]]
+    lines += ["pytest_add_cli_args ="] + [f"    {a}" for a in " ".join(args).split(" ")]
+    (d / "setup.cfg").write_text("\n".join(lines) + "\n")
+    return d
+
+
+def run_group(group: dict, work: Path, children: int, env: dict) -> dict:
+    d = scratch_copy(group, work)
+    with open(d / "run.log", "w") as log:
+        r = subprocess.run(["nice", "-n", "19", str(MUTMUT), "run", "--max-children", str(children)], cwd=d, env=env,
+                           stdout=log, stderr=subprocess.STDOUT)
+    subprocess.run([str(MUTMUT), "export-cicd-stats"], cwd=d, env=env, capture_output=True)
+    stats_file = d / "mutants" / "mutmut-cicd-stats.json"
+    stats = json.loads(stats_file.read_text()) if stats_file.is_file() else {}
+    listing = subprocess.run([str(MUTMUT), "results", "--all", "true"], cwd=d, env=env, capture_output=True, text=True).stdout
+    status = {}
+    for line in listing.splitlines():
+        name, _, state = line.strip().rpartition(": ")
+        if name:
+            status[name] = state
+    diffs = {}
+    for name, state in status.items():
+        if state in ("survived", "suspicious"):
+            diffs[name] = subprocess.run([str(MUTMUT), "show", name], cwd=d, env=env, capture_output=True, text=True).stdout
+    return {"mutate": group["mutate"], "tests": group["tests"], "deselect": group.get("deselect", []),
+            "returncode": r.returncode, "stats": stats, "status": status, "survivor_diffs": diffs}
+
+
+def kill_rate(stats: dict) -> tuple[int, int]:
+    """(detected, tested): killed or timed out, out of the mutants some test ran on."""
+    detected = stats.get("killed", 0) + stats.get("timeout", 0) + stats.get("segfault", 0)
+    tested = detected + stats.get("survived", 0) + stats.get("suspicious", 0)
+    return detected, tested
+
+
+def write_report(results: dict, justified: dict) -> None:
+    order = [g["name"] for g in tomllib.loads((HERE / "mutants.toml").read_text())["group"]]
+    lines = ["# Mutation testing of the core modules", "",
+             "Written by `make mutants` (`tests/mutation/run.py`, mutmut, groups in `tests/mutation/mutants.toml`). Each",
+             "group mutates its modules and runs only the listed fast tests; a mutant is *detected* when a test fails",
+             "or times out. *No tests*: mutants in code that the group's tests never call (not counted in the rate).",
+             "Survivors are either justified in `tests/mutation/justified.toml` (an equivalent mutant, or behaviour",
+             "that no test should pin) or listed as open.", "",
+             "| group | modules | tests | mutants | detected | survived | no tests | kill rate |", "|---|---|---|---|---|---|---|---|"]
+    all_det = all_tested = 0
+    for name in [n for n in order if n in results]:
+        r = results[name]
+        s = r["stats"]
+        det, tested = kill_rate(s)
+        all_det += det
+        all_tested += tested
+        rate = f"{100.0 * det / tested:.1f} %" if tested else "-"
+        lines.append(f"| {name} | {', '.join(f'`{m}`' for m in r['mutate'])} | {', '.join(f'`{t}`' for t in r['tests'])} | "
+                     f"{s.get('total', 0)} | {det} | {s.get('survived', 0) + s.get('suspicious', 0)} | {s.get('no_tests', 0)} | {rate} |")
+    if all_tested:
+        lines += ["", f"**All groups: {all_det} of {all_tested} tested mutants detected ({100.0 * all_det / all_tested:.1f} %).**"]
+    not_run = [n for n in order if n not in results]
+    if not_run:
+        lines += ["", f"Groups not run yet: {', '.join(not_run)}."]
+    lines += ["", "## Survivors", ""]
+    for name in [n for n in order if n in results]:
+        surv = {k: v for k, v in results[name]["survivor_diffs"].items()}
+        if not surv:
+            continue
+        lines += [f"### {name}", ""]
+        for mutant, diff in sorted(surv.items()):
+            why = justified.get(mutant)
+            lines += [f"- `{mutant}`: " + (f"justified: {why}" if why else "**open**"), "", "```diff",
+                      "\n".join(l for l in diff.strip().splitlines() if not l.startswith("#")), "```", ""]
+    OUT.mkdir(parents=True, exist_ok=True)
+    tmp = OUT / "README.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, OUT / "README.md")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", default="", help="comma-separated group names (default: all)")
+    p.add_argument("--children", type=int, default=2, help="parallel mutant runs")
+    p.add_argument("--work", type=Path, default=Path("/tmp/fluidmanip-mutants"), help="scratch folder")
+    args = p.parse_args(argv)
+    groups = tomllib.loads((HERE / "mutants.toml").read_text())["group"]
+    if args.only:
+        wanted = set(args.only.split(","))
+        unknown = wanted - {g["name"] for g in groups}
+        if unknown:
+            p.error(f"unknown group(s): {', '.join(sorted(unknown))}")
+        groups = [g for g in groups if g["name"] in wanted]
+    justified = tomllib.loads((HERE / "justified.toml").read_text()).get("mutant", {})
+    results_file = OUT / "mutants.json"
+    results = json.loads(results_file.read_text()) if results_file.is_file() else {}
+    args.work.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE", OMP_NUM_THREADS="1",
+               FLUIDMANIP_TEST_TINY_DATASET=str(tiny_dataset(args.work)))
+    for g in groups:
+        print(f"mutants: {g['name']} ({', '.join(g['mutate'])})", flush=True)
+        results[g["name"]] = run_group(g, args.work, args.children, env)
+        det, tested = kill_rate(results[g["name"]]["stats"])
+        print(f"  {det} of {tested} detected", flush=True)
+        OUT.mkdir(parents=True, exist_ok=True)
+        tmp = results_file.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(results, indent=1, sort_keys=True))
+        os.replace(tmp, results_file)
+        write_report(results, justified)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
