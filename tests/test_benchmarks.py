@@ -19,6 +19,7 @@ def script(name, *args):
     return r
 
 
+@pytest.mark.slow
 def test_train_step_benchmark(tiny_dataset, tmp_path):
     out = tmp_path / "ts.json"
     r = script("train_step.py", tiny_dataset, "--steps", "2", "--sizes", "1x8", "--out", out, "--set", "pushforward=1", "--before")
@@ -30,6 +31,7 @@ def test_train_step_benchmark(tiny_dataset, tmp_path):
     assert "windows/s" in r.stdout and "before" in r.stdout
 
 
+@pytest.mark.slow
 def test_recipe_ablation_script(tiny_dataset, tmp_path):
     from fluidmanip.training.train import train
     from learned_fixtures import small_config
@@ -54,6 +56,7 @@ def test_recipe_ablation_script(tiny_dataset, tmp_path):
     assert joined[0]["differs"] == {} and joined[1]["differs"] == {"invariant_features": False, "gravity_given": False}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flag", ["--skip-validation"])
 def test_groundtruth_speed_benchmark(tmp_path, flag):
     out = tmp_path / "gt.json"

@@ -20,6 +20,7 @@ def cli(*args, check=True):
     return r
 
 
+@pytest.mark.slow
 def test_generate_inspect_render(tmp_path):
     out = tmp_path / "rotation-test.h5"
     r = cli("generate", "--scene", "rotation", "--episodes", "2", "--seed", "1", "--out", out, "--frames", "12", "--workers", "2", "--quiet")
@@ -58,6 +59,7 @@ def test_unknown_config_key_is_reported(tmp_path):
     assert r.returncode == 2 and "unknown key(s) latnet" in r.stderr
 
 
+@pytest.mark.slow
 def test_train_command(tiny_dataset, tmp_path):
     cfg = tmp_path / "train.yaml"
     cfg.write_text(f"train: [{tiny_dataset}]\nout: {tmp_path / 'run'}\nlatent: 16\nprocessor_steps: 2\nsteps: 3\n"
@@ -66,6 +68,7 @@ def test_train_command(tiny_dataset, tmp_path):
     assert Path(r.stdout.strip().splitlines()[-1]).is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEMO_CHECKPOINT.is_file(), reason="the shipped demo model is not built yet")
 def test_demo_with_the_shipped_model(tmp_path):
     r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "16", "--no-video")
@@ -89,6 +92,7 @@ def test_benchmark_step_command(tmp_path):
     assert "x full" in r.stdout
 
 
+@pytest.mark.slow
 def test_radius_study_command(tiny_dataset, tmp_path):
     cli("benchmark", "radii", tiny_dataset, "--out", tmp_path, "--episodes", "1")
     res = json.loads((tmp_path / "radii.json").read_text())

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from fluidmanip.control.cup import cavity_volume, fill_fraction, in_cup
 from fluidmanip.evaluation.rotation import angular_velocity_curve
@@ -34,6 +35,7 @@ def test_angular_velocity_of_a_rigid_spin():
     assert np.allclose(angular_velocity_curve(np.repeat(x0[None], 5, 0), centers[:5], axes[:5]), 0.0)
 
 
+@pytest.mark.slow
 def test_pour_scene_can_reach_the_highest_target():
     """The jug holds enough liquid to fill the cup past the 70 % target, and fits in the jug."""
     from fluidmanip.control.cup import cavity_volume

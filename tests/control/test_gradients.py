@@ -66,7 +66,7 @@ def test_advance_gradients_match_finite_differences():
     assert min(abs(f) for f in fd_h[3:]) > 0  # the old frames' share is the model's, and it is there
 
 
-@pytest.mark.parametrize("checkpointing", [True, False])
+@pytest.mark.parametrize("checkpointing", [pytest.param(True, marks=pytest.mark.slow), False])
 def test_multi_step_cost_gradient_flows_through_the_model(checkpointing):
     sim, hist, pose_hist, pose0, task = model_sim()
     assert task.target == task.pivot  # the attractor stays put as the jug tilts

@@ -1,6 +1,7 @@
 """Gradients of the MPC cost with respect to the controls match finite differences."""
 
 import numpy as np
+import pytest
 import torch
 import trimesh
 
@@ -62,6 +63,7 @@ def test_cost_gradients_match_finite_differences():
             assert np.abs(grad.numpy()).max() > 0
 
 
+@pytest.mark.slow
 def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
     """A few frames of MPC with a tiny model, then the ground-truth replay (smoke test of the whole command)."""
     import json

@@ -64,6 +64,7 @@ def test_round_trip_matches_direct_simulation(tmp_path, scene_file):
 
 @pytest.mark.parametrize("field, value, attr, default", [("viscosity", 0.2, "viscosity", 0.01),
                                                       ("wall_friction", 40.0, "friction", 0.5)])
+@pytest.mark.slow
 def test_scene_solver_settings_reach_the_solver(tmp_path, scene_file, field, value, attr, default):
     cfg = yaml.safe_load(scene_file.read_text())
     cfg[field] = value
@@ -77,6 +78,7 @@ def test_scene_solver_settings_reach_the_solver(tmp_path, scene_file, field, val
     assert not np.array_equal(ea.positions, eb.positions)
 
 
+@pytest.mark.slow
 def test_episodes_of_a_changed_family_are_not_resumed(tmp_path, monkeypatch):
     import dataclasses
 
@@ -91,6 +93,7 @@ def test_episodes_of_a_changed_family_are_not_resumed(tmp_path, monkeypatch):
         G.generate("translation", 2, 0, out, frames=2, progress=False)
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes(tmp_path, scene_file, monkeypatch):
     out = tmp_path / "r.h5"
     real = G.simulate_episode
@@ -163,6 +166,7 @@ def test_shards_split_and_the_last_merges(tmp_path, scene_file, serial_three):
     assert sum(k.endswith("/positions") for k in items) == 3
 
 
+@pytest.mark.slow
 def test_workers_run_in_parallel_processes(tmp_path, scene_file, serial_three):
     out = tmp_path / "w.h5"
     s = G.generate(str(scene_file), 3, 0, out, workers=2, progress=False)
@@ -211,6 +215,7 @@ def test_validation_reports_incomplete_episodes(tmp_path, scene_file):
     assert info["episodes"] == 0 and any("incomplete" in p for p in problems)
 
 
+@pytest.mark.slow
 def test_speed_clamp_is_reported(tmp_path, scene_file):
     fine = G.generate(str(scene_file), 1, 3, tmp_path / "fine.h5", progress=False)
     assert fine["speed_clamped"] == 0

@@ -2,11 +2,14 @@
 
 import json
 
+import pytest
+
 from fluidmanip import cli
 from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import train
 
 
+@pytest.mark.slow
 def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
     ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
                            stats_samples=2, valid_every=0), progress=False).checkpoint
@@ -34,6 +37,7 @@ def test_cement_mixer_and_tunnelling_commands(tiny_dataset, tmp_path):
     assert (tmp_path / "tn" / "tunnelling_crossings.png").exists() and (tmp_path / "tn" / "tunnelling_leaks.png").exists()
 
 
+@pytest.mark.slow
 def test_two_jugs_alone_and_together(tiny_dataset, tmp_path):
     ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
                            stats_samples=2, valid_every=0), progress=False).checkpoint

@@ -16,6 +16,7 @@ def test_table_marks_the_best_per_row():
     assert row == "| S | 10 | 2.00 ± 0.10 | **1.00 ± 0.20** |"
 
 
+@pytest.mark.slow
 def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     ckpts = []
     for model in ("full", "gns"):
@@ -64,6 +65,7 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert 2.0 <= base / ours <= 5.0
 
 
+@pytest.mark.slow
 def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
     """--project-crossings gives every model the same post-step correction (a rollout file per model)."""
     from fluidmanip.checkpoint import load
@@ -82,6 +84,7 @@ def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
         assert "predicted" in ep and len(ep["predicted"]) == 10  # only the first frames
 
 
+@pytest.mark.slow
 def test_suite_sets_can_be_chosen(tmp_path):
     from fluidmanip.errors import ConfigError
     from fluidmanip.evaluation.suite import test_sets

@@ -160,6 +160,7 @@ def test_wall_thickness(catalog_meshes, name):
     assert t[i] >= need, f"{name}: wall {t[i] * 1000:.2f} mm at {pts[i]}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CAVITIES))
 def test_cavity_volume(catalog_meshes, name):
     m = catalog_meshes[name]
@@ -206,6 +207,7 @@ def _cavity_grid(mesh, pitch, clearance):
     return origin, pts, shape, sd > clearance
 
 
+@pytest.mark.slow
 def test_teapot_spout_open_and_body_closed(catalog_meshes):
     m = catalog_meshes["teapot"]
     pitch, clearance = 0.003, 0.003  # particle-sized: 3 mm from every surface

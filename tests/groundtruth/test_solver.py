@@ -73,6 +73,7 @@ def settled_box(box_container):
     return solver, solver.init(scene), body
 
 
+@pytest.mark.slow
 def test_rest_state_keeps_density_and_does_not_drift(settled_box):
     solver, state, body = settled_box
     start = state.positions.copy()
@@ -93,6 +94,7 @@ def test_rest_state_keeps_density_and_does_not_drift(settled_box):
     assert (res.signed_distance > 0).all()
 
 
+@pytest.mark.slow
 def test_shaken_closed_box_loses_nothing(closed_box):
     """A closed box spun and shaken hard: every particle stays in the cavity; no NaN; count kept."""
     params = PBFParams()
@@ -138,6 +140,7 @@ def test_continuous_collision_stops_tunnelling():
     assert _wall_sweep(ccd=False, substeps=1) > 0
 
 
+@pytest.mark.slow
 def test_deterministic_on_cpu(box_container):
     params = PBFParams()
     body = BodyMesh.from_trimesh(box_container)
@@ -150,6 +153,7 @@ def test_deterministic_on_cpu(box_container):
     assert np.array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_controls_shape_is_checked(settled_box):
     solver, state, _ = settled_box
     with pytest.raises(ValueError):
@@ -176,6 +180,7 @@ def test_viscosity_damps_shear():
     assert _shear_spread(0.1) < 0.5 * _shear_spread(0.0)
 
 
+@pytest.mark.slow
 def test_viscosity_per_second_does_not_depend_on_substeps():
     """XSPH is scaled by the substep length: 4 and 8 substeps damp the same shear by nearly the same amount."""
     four, eight = _shear_spread(0.1, 4), _shear_spread(0.1, 8)
@@ -183,6 +188,7 @@ def test_viscosity_per_second_does_not_depend_on_substeps():
     assert four < 0.5 * 0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("drag, mu", [(2.0, 0.0), (1.0, 0.2), (0.0, 0.0)])
 def test_wall_friction_is_a_law_per_second(drag, mu):
     """One particle sliding down a 30 degree incline: the speed after 1 s follows
@@ -195,6 +201,7 @@ def test_wall_friction_is_a_law_per_second(drag, mu):
     assert rows[0]["speed"] == pytest.approx(rows[1]["speed"], rel=0.02)
 
 
+@pytest.mark.slow
 def test_a_lone_particle_is_film_and_feels_the_film_coulomb_term():
     from fluidmanip.groundtruth.validation import incline
 
@@ -246,6 +253,7 @@ def test_densities_belong_to_the_returned_state(box_container):
     assert not np.allclose(after, before)
 
 
+@pytest.mark.slow
 def test_generated_episode_starts_at_rest():
     """A catalog pour held at its first poses: after settling, the liquid neither sinks nor jitters more
     in its first 10 frames than 1.5x its own rest level (the seeding's gaps are closed before frame 0)."""
@@ -256,6 +264,7 @@ def test_generated_episode_starts_at_rest():
     assert row["jitter_ratio"] <= 1.5
 
 
+@pytest.mark.slow
 def test_dam_break_follows_martin_and_moyce():
     """The surge front of a 5.5 cm column (2a high, 5 mm spacing, default settings) stays within 5 % of
     Martin & Moyce (1952) at every tabulated T up to 5."""

@@ -9,6 +9,7 @@ from fluidmanip.groundtruth import validation as V
 from fluidmanip.groundtruth.params import PBFParams
 
 
+@pytest.mark.slow
 def test_orifice_measures_a_draining_jet():
     r = V.orifice(PBFParams(), hole=4, tank=12, depth=8, window=(0.08, 0.2))
     assert 0.2 < r["Cd"] < 1.0 and 0.5 < r["Cv"] < 1.1
@@ -19,6 +20,7 @@ def test_orifice_measures_a_draining_jet():
     assert min(r["Cv_core"], r["Cv_outer"]) <= r["Cv"] <= max(r["Cv_core"], r["Cv_outer"])
 
 
+@pytest.mark.slow
 def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
     """Without film friction a monolayer has no pressure left and slides apart; the default film Coulomb
     term stops it once it is one particle thick."""
@@ -30,6 +32,7 @@ def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
     assert pinned["radius_end"] > 2.0 * 1.4 * 0.006
 
 
+@pytest.mark.slow
 def test_rest_reports_density_and_jitter():
     r = V.rest(PBFParams(), particles=600, frames=10)
     assert 0.98 < r["density_mean"] < 1.03 and r["density_p99"] > r["density_mean"]

@@ -14,6 +14,7 @@ from fluidmanip.training.config import TrainConfig
 from fluidmanip.training.train import train
 
 
+@pytest.mark.slow
 def test_oversampling_keeps_the_surface():
     from fluidmanip.geometry.catalog import get_mesh
 
@@ -51,6 +52,7 @@ def test_baseline_graph_matches_a_hand_count():
     assert g.nodes["liquid"][:, 15].tolist() == [1, 1, 1] and g.nodes["mesh"][:, 16].tolist() == [1] * 8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["gns", "mgn", "mgn_star"])
 def test_baseline_trains_and_rolls_out(model, tiny_dataset, tmp_path):
     cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / model), model=model, latent=16, processor_steps=2,

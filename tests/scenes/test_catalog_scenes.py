@@ -30,6 +30,7 @@ def test_rotation_half_pour_half_spill():
     assert 10 <= sum(pours) <= 30
 
 
+@pytest.mark.slow
 def test_full_pour_has_no_leaks_and_conserves_particles():
     params = PBFParams()
     idx = next(i for i in range(20) if generate_config("rotation", 1, i).info["pour"])

@@ -60,6 +60,7 @@ def test_learning_rate_decays_from_init_to_final():
     assert learning_rate(cfg, 50) == pytest.approx(1e-5)
 
 
+@pytest.mark.slow
 def test_train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
     # Bit-exact comparisons need one intra-op thread: multithreaded reductions may sum in another order.
     threads = torch.get_num_threads()
@@ -148,6 +149,7 @@ def test_checkpoint_errors(tmp_path):
         C.load(bad)
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_ranks_hold_identical_weights(tiny_dataset, tmp_path):
     cfg = small_config(tiny_dataset, tmp_path / "ddp", steps=4, valid=None, valid_every=0)
     path = tmp_path / "ddp.yaml"
@@ -180,6 +182,7 @@ def test_ddp_two_cpu_ranks_hold_identical_weights(tiny_dataset, tmp_path):
     assert not torch.equal(a, init)
 
 
+@pytest.mark.slow
 def test_both_simulators_share_the_contract(tiny_dataset):
     """The same driver runs the ground truth and a learned simulator on one scene."""
     import yaml
