@@ -29,18 +29,22 @@ def test_pivot_stays_fixed_while_tilting():
     assert abs(angle - 2.0) < 1e-6
 
 
-@pytest.mark.parametrize("spec", [
-    {"type": "velocities", "linear": [[0, [0.3, 0, 0]], [40, [0, 0, -0.2]]], "smoothing": 12},
-    {"type": "circle", "radius": 0.03, "speed": 3.0},
-    {"type": "spin", "speed": 4.0},
-    {"type": "keyframes", "keys": [[30, [0, 0, 0.2], [0, 0.5, 0]], [80, [0.1, 0, 0.3], [0, 0, 0]]]},
+@pytest.mark.parametrize("spec, lin_max, ang_max", [
+    # A 0.36 m/s change of velocity smoothed over 12 frames (0.2 s): at most 1.5 m/s^2 per axis (18 unsmoothed).
+    ({"type": "velocities", "linear": [[0, [0.3, 0, 0]], [40, [0, 0, -0.2]]], "smoothing": 12}, 2.0, 1e-9),
+    # 3 rad/s on a 3 cm circle: centripetal r w^2 = 0.27 m/s^2.
+    ({"type": "circle", "radius": 0.03, "speed": 3.0}, 0.45, 1e-9),
+    # 4 rad/s about the body's own axis, ramped up: no linear acceleration, 7.5 rad/s^2.
+    ({"type": "spin", "speed": 4.0}, 1e-9, 10.0),
+    # Minimum jerk peaks at 5.77 d / T^2: 0.1 m and 0.5 rad in 0.5 s give 2.3 m/s^2 and 11.5 rad/s^2.
+    ({"type": "keyframes", "keys": [[30, [0, 0, 0.2], [0, 0.5, 0]], [80, [0.1, 0, 0.3], [0, 0, 0]]]}, 3.0, 15.0),
 ])
-def test_motions_are_smooth(spec):
-    """No jumps in velocity: accelerations stay bounded (a few g at most)."""
+def test_motions_are_smooth(spec, lin_max, ang_max):
+    """No jumps in velocity: accelerations stay within about 1.3 times what the smooth motion itself needs."""
     poses = make_motion(spec, P.make_pose([0.03, 0, 0.1]), 120, DT)
     v, w = P.velocities(poses[:-1], poses[1:], DT)
-    assert np.abs(np.diff(v, axis=0) / DT).max() < 40.0
-    assert np.abs(np.diff(w, axis=0) / DT).max() < 100.0
+    assert np.abs(np.diff(v, axis=0) / DT).max() < lin_max
+    assert np.abs(np.diff(w, axis=0) / DT).max() < ang_max
 
 
 def test_noise_bursts_are_reproducible_and_abrupt():
