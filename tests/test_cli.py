@@ -73,7 +73,7 @@ def test_train_command(tiny_dataset, tmp_path):
 def test_demo_with_the_shipped_model(tmp_path):
     r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "16", "--no-video")
     report = json.loads(r.stdout[r.stdout.index("{"):])
-    assert report["particles"] > 500 and report["chamfer_mm"] >= 0
+    assert report["particles"] > 500 and 0.0 < report["chamfer_mm"] < report["references_mm"]["static"]  # bounded in test_demo_model.py
     # The learned number beside the best trivial predictor's and the chaos floor's, printed and in the report.
     assert set(report["references_mm"]) == {"static", "carried", "ballistic", "chaos_floor"}
     assert report["best_trivial"]["chamfer_mm"] == min(v for k, v in report["references_mm"].items() if k != "chaos_floor")

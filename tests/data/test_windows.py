@@ -80,7 +80,8 @@ def test_a_window_is_frames_t_minus_h_to_t_plus_one(tiny_dataset):
     np.testing.assert_array_equal(w.poses.numpy(), ep.poses[t - HISTORY + 1:t + 2].astype(np.float32))
     rng = np.random.default_rng(0)
     frames = {episodes.sample(rng)[1] for _ in range(300)}
-    assert min(frames) == HISTORY and max(frames) == episodes.frames(0) - 2  # every window has its target frame
+    assert episodes.frames(1) == ep.positions.shape[0] == 30
+    assert min(frames) == HISTORY and max(frames) == 30 - 2  # every window has its target frame
 
 
 def test_loss_is_the_squared_error_of_normalized_accelerations(tiny_dataset):
@@ -106,3 +107,72 @@ def test_loss_is_the_squared_error_of_normalized_accelerations(tiny_dataset):
     expected = torch.mean(((targets - model.target.mean) / model.target.std) ** 2)
     torch.testing.assert_close(loss, expected, rtol=1e-6, atol=0)
     assert float(loss) > 1.0  # far from the zero answer: the test sees the targets
+
+
+@pytest.mark.parametrize("correction", [0.5, 1.0])
+def test_correction_removes_that_share_of_the_last_noise(window, correction):
+    x, a = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(6), correction)
+    last_noise = x[-1] - window.positions[-2]
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), window.positions[-1] + (1.0 - correction) * last_noise,
+                               rtol=0, atol=1e-12)
+
+
+def test_drift_shifts_every_input_velocity_by_one_offset_and_keeps_the_target(window):
+    x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(7), drift_std=1e-3)
+    clean = window.positions[:-1]
+    torch.testing.assert_close(x[-1], clean[-1], rtol=0, atol=0)  # the last input position stays
+    dv = (x[1:] - x[:-1]) - (clean[1:] - clean[:-1])  # [H, N, 3]: the same offset everywhere
+    torch.testing.assert_close(dv, dv[:1, :1].expand_as(dv), rtol=0, atol=1e-15)
+    assert 1e-5 < float(dv[0, 0].abs().max()) < 5e-3  # of order drift_std
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), window.positions[-1], rtol=0, atol=1e-15)
+
+
+def test_no_noise_and_no_drift_draw_nothing(window):
+    """With both off, the generator is not advanced: a run's later windows do not depend on the setting's path."""
+    gen = torch.Generator().manual_seed(8)
+    before = gen.get_state()
+    noisy_inputs(window, 0.0, gen, 0.5, 0.0)
+    assert torch.equal(gen.get_state(), before)
+
+
+def test_episode_set_holds_episodes_meshes_and_the_files_gravity(tiny_dataset, tmp_path):
+    import shutil
+
+    import h5py
+
+    from fluidmanip.errors import DataError
+
+    both = EpisodeSet([str(tiny_dataset)])
+    with EpisodeFile(tiny_dataset) as ef:
+        meta, ep = ef.meta, ef.load(0)
+    assert len(both) == 2 and both.spacing == pytest.approx(0.006)
+    g = np.asarray(meta["gravity"]) * float(meta["dt"]) ** 2
+    np.testing.assert_allclose(both.gravity_frame, g, rtol=1e-12)
+    assert both.gravity_frame[2] == pytest.approx(-9.81 / 3600.0)
+    assert both.meshes[0] is both.meshes[1]  # one scene layout: the meshes are built once
+    m = both.meshes[0]
+    assert m.kinematic.tolist() == [o.kinematic for o in ep.objects] and m.planes.tolist() == [o.plane for o in ep.objects]
+    assert both.positions[0].dtype == torch.float32 and both.poses[0].dtype == torch.float32
+    np.testing.assert_array_equal(both.positions[0].numpy(), ep.positions)
+    assert len(EpisodeSet([str(tiny_dataset)], max_episodes=1)) == 1
+    assert len(EpisodeSet([str(tiny_dataset), str(tiny_dataset)], max_episodes=3)) == 3
+    with pytest.raises(DataError, match=f"no complete episodes in {tiny_dataset}"):
+        EpisodeSet([str(tiny_dataset)], max_episodes=0)
+    # Another spacing is refused, and so is an episode too short for one window.
+    other = tmp_path / "other.h5"
+    shutil.copy(tiny_dataset, other)
+    with h5py.File(other, "a") as f:
+        f.attrs["spacing"] = 0.006 + 1e-9
+    with pytest.raises(DataError, match="particle spacing"):
+        EpisodeSet([str(tiny_dataset), str(other)])
+    short = tmp_path / "short.h5"
+    shutil.copy(tiny_dataset, short)
+    with h5py.File(short, "a") as f:
+        g0 = f["episodes"]["00000"]
+        for key in ("positions", "poses"):
+            data = g0[key][: HISTORY + 1]
+            del g0[key]
+            g0[key] = data
+        g0.attrs["frames"] = HISTORY + 1
+    with pytest.raises(DataError, match=f"has {HISTORY + 1} frames; at least {HISTORY + 2} are needed"):
+        EpisodeSet([str(short)])
