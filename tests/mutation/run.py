@@ -22,6 +22,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -72,10 +73,11 @@ def run_group(group: dict, work: Path, children: int, env: dict) -> dict:
         name, _, state = line.strip().rpartition(": ")
         if name:
             status[name] = state
-    diffs = {}
-    for name, state in status.items():
-        if state in ("survived", "suspicious"):
-            diffs[name] = subprocess.run([str(MUTMUT), "show", name], cwd=d, env=env, capture_output=True, text=True).stdout
+    survivors = [name for name, state in status.items() if state in ("survived", "suspicious")]
+    with ThreadPoolExecutor(4) as pool:  # one mutmut process per diff: a few seconds each
+        shown = pool.map(lambda name: subprocess.run([str(MUTMUT), "show", name], cwd=d, env=env, capture_output=True,
+                                                     text=True).stdout, survivors)
+        diffs = dict(zip(survivors, shown))
     return {"mutate": group["mutate"], "tests": group["tests"], "deselect": group.get("deselect", []),
             "returncode": r.returncode, "stats": stats, "status": status, "survivor_diffs": diffs}
 
