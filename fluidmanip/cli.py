@@ -225,6 +225,9 @@ def cmd_train(args) -> int:
         # Re-launch this command under torchrun; each process runs the single-process path below.
         from torch.distributed.run import main as torchrun
 
+        if _debug(args):
+            os.environ[DEBUG_ENV] = "1"  # the re-launched processes inherit it
+
         cmd = [f"--nproc-per-node={args.nproc_per_node}", f"--nnodes={args.nnodes}", f"--node-rank={args.node_rank}",
                f"--master-addr={args.master_addr}", f"--master-port={args.master_port}", "-m", "fluidmanip.cli", "train",
                "--config", str(args.config)] + [f"--set={x}" for x in args.set or []] + (["--resume"] if args.resume else []) + \
@@ -663,7 +666,6 @@ def _exit_now(code: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if _debug(args):
-        os.environ[DEBUG_ENV] = "1"  # torchrun's re-launched processes inherit it
         return args.func(args)
     try:
         return args.func(args)

@@ -226,3 +226,26 @@ def test_a_request_beyond_the_memory_is_refused(work, cli, monkeypatch):
     r = cli("generate", "--scene", work / "tiny.yaml", "--out", work / "new.h5", "--quiet")
     assert_refused(r, 2, "GiB", "are available", "--force")
     assert not (work / "new.h5").exists()
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 40 KiB file system (tmpfs), where this process may mount one (root on Linux); skipped elsewhere."""
+    mount = tmp_path / "small"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=40k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small file system here")
+    yield mount
+    subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+@pytest.mark.slow
+def test_a_really_full_disk_midway(work, small_disk):
+    args = ("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out", small_disk / "r.h5",
+            "--quiet")
+    prelude = "import fluidmanip.rollout as R\nR.require_space = lambda *a, **k: None\n"
+    before = fingerprint(work)
+    line = _one_error_line(_run_limited(args, resource.RLIM_INFINITY, work, prelude), 1)
+    assert "No space left on device" in line
+    assert not any(small_disk.iterdir()) and fingerprint(work) == before
