@@ -62,6 +62,16 @@ def test_no_noise_gives_the_data_and_its_exact_acceleration(window):
                                rtol=0, atol=0)
 
 
+def test_noise_is_drawn_from_the_given_generator_in_the_data_precision(window):
+    """The walk is H draws of N x 3 normals from ``generator`` in the positions' dtype, scaled by noise_std / sqrt(H)
+    and summed from the oldest frame on."""
+    std = 1e-3
+    x, _ = noisy_inputs(window, std, torch.Generator().manual_seed(11))
+    draws = torch.randn((HISTORY, N, 3), generator=torch.Generator().manual_seed(11), dtype=torch.float64)
+    walk = torch.cat([torch.zeros((1, N, 3), dtype=torch.float64), (draws * (std / HISTORY**0.5)).cumsum(0)])
+    torch.testing.assert_close(x, window.positions[:-1] + walk, rtol=0, atol=1e-15)
+
+
 def test_the_same_generator_state_gives_the_same_noise(window):
     a, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(4))
     b, _ = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(4))
@@ -121,6 +131,10 @@ def test_drift_shifts_every_input_velocity_by_one_offset_and_keeps_the_target(wi
     x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(7), drift_std=1e-3)
     clean = window.positions[:-1]
     torch.testing.assert_close(x[-1], clean[-1], rtol=0, atol=0)  # the last input position stays
+    # Frame t-j moves by -j dv, dv drawn from the generator: every input velocity grows by dv.
+    dv = torch.randn(3, generator=torch.Generator().manual_seed(7), dtype=torch.float64) * 1e-3
+    j = torch.arange(HISTORY, -1, -1, dtype=torch.float64)
+    torch.testing.assert_close(x, clean - j[:, None, None] * dv, rtol=0, atol=1e-15)
     dv = (x[1:] - x[:-1]) - (clean[1:] - clean[:-1])  # [H, N, 3]: the same offset everywhere
     torch.testing.assert_close(dv, dv[:1, :1].expand_as(dv), rtol=0, atol=1e-15)
     assert 1e-5 < float(dv[0, 0].abs().max()) < 5e-3  # of order drift_std
@@ -154,10 +168,20 @@ def test_episode_set_holds_episodes_meshes_and_the_files_gravity(tiny_dataset, t
     assert m.kinematic.tolist() == [o.kinematic for o in ep.objects] and m.planes.tolist() == [o.plane for o in ep.objects]
     assert both.positions[0].dtype == torch.float32 and both.poses[0].dtype == torch.float32
     np.testing.assert_array_equal(both.positions[0].numpy(), ep.positions)
+    assert both.window(1, 9).meshes is both.meshes[1]
     assert len(EpisodeSet([str(tiny_dataset)], max_episodes=1)) == 1
     assert len(EpisodeSet([str(tiny_dataset), str(tiny_dataset)], max_episodes=3)) == 3
-    with pytest.raises(DataError, match=f"no complete episodes in {tiny_dataset}"):
-        EpisodeSet([str(tiny_dataset)], max_episodes=0)
+    with pytest.raises(DataError, match=f"no complete episodes in {tiny_dataset}, {tiny_dataset}$"):
+        EpisodeSet([str(tiny_dataset), str(tiny_dataset)], max_episodes=0)
+    # Another file's objects get their own meshes, even under the same mesh names.
+    bigger = tmp_path / "bigger.h5"
+    shutil.copy(tiny_dataset, bigger)
+    with h5py.File(bigger, "a") as f:
+        for key in f["meshes"]:
+            f["meshes"][key]["vertices"][...] = 1.1 * f["meshes"][key]["vertices"][()]
+    mixed = EpisodeSet([str(tiny_dataset), str(bigger)])
+    assert mixed.meshes[2] is not mixed.meshes[0]
+    torch.testing.assert_close(mixed.meshes[2].vertices[1], 1.1 * mixed.meshes[0].vertices[1])
     # Another spacing is refused, and so is an episode too short for one window.
     other = tmp_path / "other.h5"
     shutil.copy(tiny_dataset, other)
@@ -165,14 +189,17 @@ def test_episode_set_holds_episodes_meshes_and_the_files_gravity(tiny_dataset, t
         f.attrs["spacing"] = 0.006 + 1e-9
     with pytest.raises(DataError, match="particle spacing"):
         EpisodeSet([str(tiny_dataset), str(other)])
-    short = tmp_path / "short.h5"
-    shutil.copy(tiny_dataset, short)
-    with h5py.File(short, "a") as f:
-        g0 = f["episodes"]["00000"]
-        for key in ("positions", "poses"):
-            data = g0[key][: HISTORY + 1]
-            del g0[key]
-            g0[key] = data
-        g0.attrs["frames"] = HISTORY + 1
+    for frames in (HISTORY + 1, HISTORY + 2):
+        short = tmp_path / f"short{frames}.h5"
+        shutil.copy(tiny_dataset, short)
+        with h5py.File(short, "a") as f:
+            g0 = f["episodes"]["00000"]
+            for key in ("positions", "poses"):
+                data = g0[key][:frames]
+                del g0[key]
+                g0[key] = data
+            g0.attrs["frames"] = frames
     with pytest.raises(DataError, match=f"has {HISTORY + 1} frames; at least {HISTORY + 2} are needed"):
-        EpisodeSet([str(short)])
+        EpisodeSet([str(tmp_path / f"short{HISTORY + 1}.h5")])
+    one = EpisodeSet([str(tmp_path / f"short{HISTORY + 2}.h5")], max_episodes=1)  # exactly one window
+    assert one.frames(0) == HISTORY + 2 and one.window(0, HISTORY).positions.shape[0] == HISTORY + 2
