@@ -56,6 +56,7 @@ def episodes(tmp_path_factory):
 def test_bad_input_gives_one_clear_line(tmp_path, episodes, args, message, capsys, monkeypatch):
     # in-process (the subprocess form above is the same entry point): an exception would fail the test
     monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("FLUIDMANIP_DEBUG", raising=False)  # an in-process `--debug` run earlier in the session sets it
     code = main([a.replace("{eps}", str(episodes)) for a in args])
     err = capsys.readouterr().err
     assert code == 2, err

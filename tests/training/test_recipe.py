@@ -119,9 +119,8 @@ def test_noise_correction_removes_that_share_of_the_position_noise(tiny_dataset,
 
 
 def test_noise_correction_outside_zero_one_is_refused(tiny_dataset, tmp_path):
-    cfg = small_config(tiny_dataset, tmp_path, noise_correction=1.5)
-    with pytest.raises(ConfigError, match="noise_correction"):
-        train(cfg, progress=False)
+    with pytest.raises((ConfigError, ValueError), match="noise_correction"):  # refused by the config or by train
+        train(small_config(tiny_dataset, tmp_path, noise_correction=1.5), progress=False)
 
 
 def test_drift_adds_one_velocity_offset_that_the_target_removes(tiny_dataset):
