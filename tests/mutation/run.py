@@ -22,7 +22,6 @@ import shutil
 import subprocess
 import sys
 import tomllib
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -64,6 +63,16 @@ def run_group(group: dict, work: Path, children: int, env: dict) -> dict:
     with open(d / "run.log", "w") as log:
         r = subprocess.run(["nice", "-n", "19", str(MUTMUT), "run", "--max-children", str(children)], cwd=d, env=env,
                            stdout=log, stderr=subprocess.STDOUT)
+    return collect(group, d, env, r.returncode)
+
+
+def collect(group: dict, d: Path, env: dict, returncode: int | None) -> dict:
+    """mutmut's counts, every mutant's status and the survivors' diffs of the run in ``d``."""
+    import configparser
+
+    cfg = configparser.ConfigParser()
+    cfg.read(d / "setup.cfg")
+    group = {**group, "tests": [t for t in cfg.get("mutmut", "pytest_add_cli_args_test_selection").split("\n") if t]}
     subprocess.run([str(MUTMUT), "export-cicd-stats"], cwd=d, env=env, capture_output=True)
     stats_file = d / "mutants" / "mutmut-cicd-stats.json"
     stats = json.loads(stats_file.read_text()) if stats_file.is_file() else {}
@@ -74,12 +83,37 @@ def run_group(group: dict, work: Path, children: int, env: dict) -> dict:
         if name:
             status[name] = state
     survivors = [name for name, state in status.items() if state in ("survived", "suspicious")]
-    with ThreadPoolExecutor(4) as pool:  # one mutmut process per diff: a few seconds each
-        shown = pool.map(lambda name: subprocess.run([str(MUTMUT), "show", name], cwd=d, env=env, capture_output=True,
-                                                     text=True).stdout, survivors)
-        diffs = dict(zip(survivors, shown))
     return {"mutate": group["mutate"], "tests": group["tests"], "deselect": group.get("deselect", []),
-            "returncode": r.returncode, "stats": stats, "status": status, "survivor_diffs": diffs}
+            "returncode": returncode, "stats": stats, "status": status, "survivor_diffs": mutant_diffs(d, survivors)}
+
+
+def mutant_diffs(d: Path, names: list[str]) -> dict[str, str]:
+    """Unified diffs of mutants against their originals, read from mutmut's mutated sources (``x_f__mutmut_orig``
+    beside ``x_f__mutmut_N`` in ``mutants/<module>.py``): what ``mutmut show`` prints, without a process per mutant."""
+    import ast
+    import difflib
+
+    functions: dict[str, str] = {}
+    for name in names:
+        module = name.rsplit(".", 1)[0]
+        if module in functions:
+            continue
+        path = d / "mutants" / (module.replace(".", "/") + ".py")
+        source = path.read_text() if path.is_file() else ""
+        lines = source.splitlines()
+        for node in ast.walk(ast.parse(source)) if source else ():
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and "__mutmut_" in node.name:
+                start = min([node.lineno] + [x.lineno for x in node.decorator_list])
+                functions[f"{module}.{node.name}"] = "\n".join(lines[start - 1:node.end_lineno])
+        functions[module] = ""
+    out = {}
+    for name in names:
+        orig = functions.get(name.rsplit("__mutmut_", 1)[0] + "__mutmut_orig", "")
+        mutant = functions.get(name, "")
+        strip = lambda text, n: text.replace(n.rsplit(".", 1)[1], "f")  # noqa: E731  (the names differ by design)
+        out[name] = "\n".join(difflib.unified_diff(strip(orig, name.rsplit("__mutmut_", 1)[0] + "__mutmut_orig").splitlines(),
+                                                   strip(mutant, name).splitlines(), "original", "mutant", lineterm="", n=1))
+    return out
 
 
 def kill_rate(stats: dict) -> tuple[int, int]:
@@ -134,6 +168,7 @@ def main(argv=None) -> int:
     p.add_argument("--only", default="", help="comma-separated group names (default: all)")
     p.add_argument("--children", type=int, default=2, help="parallel mutant runs")
     p.add_argument("--work", type=Path, default=Path("/tmp/fluidmanip-mutants"), help="scratch folder")
+    p.add_argument("--collect", action="store_true", help="only gather the results of the groups' finished runs in --work")
     args = p.parse_args(argv)
     groups = tomllib.loads((HERE / "mutants.toml").read_text())["group"]
     if args.only:
@@ -150,7 +185,7 @@ def main(argv=None) -> int:
                FLUIDMANIP_TEST_TINY_DATASET=str(tiny_dataset(args.work)))
     for g in groups:
         print(f"mutants: {g['name']} ({', '.join(g['mutate'])})", flush=True)
-        results[g["name"]] = run_group(g, args.work, args.children, env)
+        results[g["name"]] = collect(g, args.work / g["name"], env, None) if args.collect else run_group(g, args.work, args.children, env)
         det, tested = kill_rate(results[g["name"]]["stats"])
         print(f"  {det} of {tested} detected", flush=True)
         OUT.mkdir(parents=True, exist_ok=True)
