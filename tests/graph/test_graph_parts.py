@@ -82,3 +82,47 @@ def test_batching_offsets_every_edge_set_by_its_own_node_sets():
     for k in ("liquid", "object", "mesh"):
         torch.testing.assert_close(b.nodes[k], torch.cat([g1.nodes[k], g2.nodes[k]]))
     assert batch_graphs([g1]) is g1
+
+
+def test_an_object_without_contacts_leaves_later_objects_and_empty_edges_keep_their_width():
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    m = SceneMeshes.from_arrays([(box.vertices, box.faces)] * 2, [False, True], dtype=F64)
+    poses = torch.tensor(np.tile(np.stack([P.make_pose([1.0, 0, 0]), P.make_pose([0, 0, 0])]), (6, 1, 1)), dtype=F64)
+    x = torch.tensor([[0.053, 0.01, 0.02]], dtype=F64).expand(6, 1, 3).clone()
+    r, s, f = build_graph(x, poses, m, 0.005, 0.005).edges["ol"]
+    assert r.tolist() == [0] and s.tolist() == [1]  # the far first object has no contact; the second still does
+    far = x + 0.5
+    for kw, width in [({}, 8), ({"surface_velocity": True}, 11), ({"signed_walls": True}, 9),
+                      ({"surface_velocity": True, "signed_walls": True}, 12), ({"invariant": True}, 11)]:
+        assert build_graph(far, poses, m, 0.005, 0.005, **kw).edges["ol"][2].shape == (0, width), kw
+
+
+def test_every_face_can_be_the_closest_one():
+    """Face 0 included: a particle 3 mm in front of the centre of each face meets the surface there."""
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    m = SceneMeshes.from_arrays([(box.vertices, box.faces)], [True], dtype=F64)
+    centres = box.triangles_center + 0.003 * box.face_normals
+    x = torch.tensor(centres, dtype=F64).expand(6, len(centres), 3).clone()
+    poses = torch.tensor(np.tile(P.IDENTITY, (6, 1, 1)), dtype=F64)
+    r, _, f = build_graph(x, poses, m, 1e-4, 0.005).edges["ol"]
+    assert sorted(r.tolist()) == list(range(len(centres)))
+    np.testing.assert_allclose(f[:, 6].numpy(), 0.003, atol=1e-12)
+
+
+def test_edge_points_are_clamped_at_both_ends():
+    c = closest_on_feature(torch.tensor([[-0.5, -0.1, 0.0]], dtype=F64), TRI[None], torch.tensor([[0.5, 0.5]], dtype=F64))
+    np.testing.assert_allclose(c.numpy()[0], [0.0, 0.0, 0.0], atol=1e-12)  # before a on edge a-b: a
+
+
+def test_batching_three_graphs_offsets_by_all_earlier_ones():
+    cube = trimesh.creation.box([0.02, 0.02, 0.02])
+    m = SceneMeshes.from_arrays([(cube.vertices, cube.faces)], [True], dtype=F64)
+    poses = torch.tensor(np.tile(P.IDENTITY, (6, 1, 1)), dtype=F64)
+    graphs = [build_graph(torch.tensor([[0.013 + 0.001 * i, 0, 0], [0.017, 0, 0]], dtype=F64).expand(6, 2, 3).clone(),
+                          poses, m, 0.005, 0.005) for i in range(3)]
+    b = batch_graphs(graphs)
+    r, s, _ = b.edges["ol"]
+    n = [g.edges["ol"][0].numel() for g in graphs]
+    torch.testing.assert_close(r[n[0] + n[1]:], graphs[2].edges["ol"][0] + 4)
+    torch.testing.assert_close(s[n[0] + n[1]:], graphs[2].edges["ol"][1] + 2)
+    assert b.sizes["liquid"] == [2, 2, 2]
