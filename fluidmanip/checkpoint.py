@@ -12,7 +12,6 @@ corrupt, non-finite or mismatched checkpoint into a :class:`DataError` that name
 from __future__ import annotations
 
 import errno
-from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -124,6 +123,3 @@ def simulator_from_checkpoint(path: str | Path, device: str | torch.device = "cp
     model = model_from_checkpoint(ckpt, device, path)
     return LearnedSimulator(model, settings, device), ckpt
 
-
-def graph_dict(settings: GraphSettings) -> dict:
-    return asdict(settings)
