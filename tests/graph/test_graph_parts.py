@@ -126,3 +126,16 @@ def test_batching_three_graphs_offsets_by_all_earlier_ones():
     torch.testing.assert_close(r[n[0] + n[1]:], graphs[2].edges["ol"][0] + 4)
     torch.testing.assert_close(s[n[0] + n[1]:], graphs[2].edges["ol"][1] + 2)
     assert b.sizes["liquid"] == [2, 2, 2]
+
+
+def test_a_scene_without_objects_has_empty_object_sets_of_the_right_shapes():
+    m = SceneMeshes.from_arrays([], [], dtype=F64)
+    x = torch.tensor([[0.0, 0.0, 0.0], [0.004, 0.0, 0.0]], dtype=F64).expand(6, 2, 3).clone()
+    g = build_graph(x, torch.zeros((6, 0, 7), dtype=F64), m, 0.005, 0.005)
+    assert g.nodes["object"].shape == (0, 32) and g.nodes["mesh"].shape == (0, 17) and g.nodes["liquid"].shape == (2, 15)
+    assert g.edges["ol"][2].shape == (0, 8) and g.edges["om"][2].shape == (0, 4) and g.edges["mo"][2].shape == (0, 4)
+    assert g.edges["ll"][2].shape == (2, 4)
+    for k in ("object", "mesh"):
+        assert g.nodes[k].dtype == F64, k
+    for et in ("ol", "om", "mo"):
+        assert g.edges[et][2].dtype == F64 and g.edges[et][0].dtype == torch.int64 and g.edges[et][1].dtype == torch.int64, et
