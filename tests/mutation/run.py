@@ -146,7 +146,11 @@ def write_report(results: dict, justified: dict) -> None:
         lines += ["", f"**All groups: {all_det} of {all_tested} tested mutants detected ({100.0 * all_det / all_tested:.1f} %).**"]
     not_run = [n for n in order if n not in results]
     if not_run:
-        lines += ["", f"Groups not run yet: {', '.join(not_run)}."]
+        lines += ["", f"Groups configured but not in this report (not run yet on this machine): {', '.join(not_run)}; "
+                  f"`make mutants MUTANTS={','.join(not_run)}` adds them."]
+    lines += ["", "Out of scope: `fluidmanip/training/train.py` (its tests train a model: tens of seconds per mutant on two",
+              "cores), generation and the ground truth (Warp kernels; their checks are whole simulations). The tests column",
+              "is what each group's run used: tests added after a run count only once the group is run again."]
     lines += ["", "## Survivors", ""]
     for name in [n for n in order if n in results]:
         surv = {k: v for k, v in results[name]["survivor_diffs"].items()}
