@@ -82,6 +82,7 @@ def test_demo_with_the_shipped_model(tmp_path):
     assert (tmp_path / "demo-out" / "demo.png").exists() and (tmp_path / "demo-out" / "demo-chamfer.png").exists()
 
 
+@pytest.mark.slow
 def test_benchmark_step_command(tmp_path):
     out = tmp_path / "step.json"
     r = cli("benchmark", "step", "--models", "full,gns", "--sizes", "300", "--latent", "8", "--steps", "1", "--repeats", "1",

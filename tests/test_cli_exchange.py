@@ -19,6 +19,7 @@ def cli(*args, cwd=None):
                           env=ENV, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_export_then_import_round_trip(tmp_path):
     src = write_episodes(tmp_path / "e.h5", episodes=1, frames=6, side=3)
     r = cli("export", src, "--format", "ply", "--out", tmp_path / "ply")

@@ -40,6 +40,7 @@ def test_tilt_poses_rotate_about_the_pivot():
     np.testing.assert_allclose(np.linalg.norm(P.quat_to_rotvec(poses[2, 3:].numpy())), 1.0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_cost_gradients_match_finite_differences():
     sim, hist, pose_hist, pose0, task = setup()
     others = pose0.expand(3, 1, 7).clone()

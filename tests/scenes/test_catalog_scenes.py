@@ -56,6 +56,7 @@ def test_two_jugs_split_into_solo_scenes():
     np.testing.assert_array_equal(solos[0].poses, both.poses)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(FAMILIES))
 def test_family_motion_fits_a_shorter_episode(name):
     """`generate --frames 200` works for every family: the motion is cut, so its frames are the long episode's first
