@@ -82,6 +82,11 @@ def collect(group: dict, d: Path, env: dict, returncode: int | None) -> dict:
         name, _, state = line.strip().rpartition(": ")
         if name:
             status[name] = state
+    if status:  # every mutant's last verdict (the CI/CD stats count only the last `mutmut run`'s mutants)
+        stats = {"total": len(status)}
+        for state in status.values():
+            key = state.replace(" ", "_")
+            stats[key] = stats.get(key, 0) + 1
     survivors = [name for name, state in status.items() if state in ("survived", "suspicious")]
     return {"mutate": group["mutate"], "tests": group["tests"], "deselect": group.get("deselect", []),
             "returncode": returncode, "stats": stats, "status": status, "survivor_diffs": mutant_diffs(d, survivors)}
