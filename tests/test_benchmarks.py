@@ -63,3 +63,28 @@ def test_groundtruth_speed_benchmark(tmp_path, flag):
     r = script("groundtruth.py", flag, "--frames", "3", "--sizes", "0.012", "--out", out)
     rows = json.loads(out.read_text())["rows"]
     assert rows[0]["ms_per_frame"] > 0 and "ms/frame" in r.stdout
+
+
+@pytest.mark.slow
+def test_one_step_error_script(tiny_dataset, tmp_path):
+    import numpy as np
+
+    from fluidmanip.data.episodes import EpisodeFile
+    from fluidmanip.training.train import train
+    from learned_fixtures import small_config
+
+    ck = train(small_config(tiny_dataset, tmp_path / "m", steps=2, invariant_features=True, gravity_given=True),
+               progress=False).checkpoint
+    out = tmp_path / "one.json"
+    r = script("one_step_error.py", ck, tiny_dataset, "--every", "10", "--out", out)
+    rows = json.loads(out.read_text())["rows"]
+    with EpisodeFile(tiny_dataset) as ef:
+        x = ef.load(0).positions.astype(np.float64)
+        g = np.asarray(ef.meta["gravity"]) * float(ef.meta["dt"]) ** 2  # m / frame^2
+    assert [row["frame"] for row in rows] == list(range(5, len(x) - 1, 10))
+    for row in rows:
+        t = row["frame"]
+        need = x[t + 1] - 2 * x[t] + x[t - 1] - g  # what the network must add to the given gravity
+        assert np.isclose(row["mean_target"], 1e3 * np.linalg.norm(need.mean(0)), rtol=1e-3, atol=1e-6)
+        assert row["wall_share"] > 0.0  # the sloshing box holds the liquid against its walls
+    assert "| frame |" in r.stdout
