@@ -14,8 +14,8 @@ def projecting_checkpoint(work):
     return path
 
 
-@pytest.mark.parametrize("flag, offset", [(None, 0.002), ("--project-crossings", 0.002), ("--no-project-crossings", 0.0)])
-def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, offset):
+def _record_offset(monkeypatch) -> dict:
+    """Record the crossing offset of the simulator the command builds (``seen["offset"]``)."""
     from fluidmanip import checkpoint as C
 
     seen = {}
@@ -27,6 +27,12 @@ def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, of
         return sim, ckpt
 
     monkeypatch.setattr(C, "simulator_from_checkpoint", spy)
+    return seen
+
+
+@pytest.mark.parametrize("flag, offset", [(None, 0.002), ("--project-crossings", 0.002), ("--no-project-crossings", 0.0)])
+def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, offset):
+    seen = _record_offset(monkeypatch)
     args = ["rollout", "--checkpoint", projecting_checkpoint, "--data", work / "tiny.h5", "--out", work / "roll.h5", "--quiet"]
     code, _, err = cli(*args, *([flag] if flag else []))
     assert code == 0, err
@@ -34,17 +40,7 @@ def test_projection_flag(work, cli, monkeypatch, projecting_checkpoint, flag, of
 
 
 def test_projection_can_be_turned_on_for_a_checkpoint_without_it(work, cli, monkeypatch):
-    from fluidmanip import checkpoint as C
-
-    seen = {}
-    real = C.simulator_from_checkpoint
-
-    def spy(*a, **k):
-        sim, ckpt = real(*a, **k)
-        seen["offset"] = sim.settings.crossing_offset
-        return sim, ckpt
-
-    monkeypatch.setattr(C, "simulator_from_checkpoint", spy)
+    seen = _record_offset(monkeypatch)
     code, _, err = cli("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out",
                        work / "roll.h5", "--quiet", "--project-crossings")
     assert code == 0, err
