@@ -28,8 +28,8 @@ import warp as wp  # noqa: E402
 
 from fluidmanip.groundtruth.params import PBFParams  # noqa: E402
 from fluidmanip.groundtruth.solver import PBFSolver  # noqa: E402
-from fluidmanip.scenes.catalog import generate_config  # noqa: E402
-from fluidmanip.scenes.config import build_scene  # noqa: E402
+from fluidmanip.scenes.families import generate_config  # noqa: E402
+from fluidmanip.scenes.scene_config import build_scene  # noqa: E402
 
 
 def pouring_seed(spacing: float) -> int:
@@ -84,16 +84,17 @@ def _write(path: Path, result: dict) -> None:
 
 
 def validate(out: Path, orifice_holes: list[int]) -> None:
-    from fluidmanip.groundtruth import validation as V
+    from fluidmanip.groundtruth import validation
 
     base = PBFParams()
     t0 = time.perf_counter()
-    dam = V.dam_break(replace(base, spacing=0.005))
-    incl = [V.incline(replace(base, substeps=s)) for s in (4, 8)]
-    orif = [V.orifice(base, hole=h) for h in orifice_holes]
-    rest = V.rest(base)
-    start = V.episode_start(base, "rotation", episodes=(0, 1)) + V.episode_start(base, "wine_beaker", episodes=(0,))
-    film = V.floor_film(base)
+    dam = validation.dam_break(replace(base, spacing=0.005))
+    incl = [validation.incline(replace(base, substeps=s)) for s in (4, 8)]
+    orif = [validation.orifice(base, hole=h) for h in orifice_holes]
+    rest = validation.rest(base)
+    start = (validation.episode_start(base, "rotation", episodes=(0, 1))
+             + validation.episode_start(base, "wine_beaker", episodes=(0,)))
+    film = validation.floor_film(base)
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "solver": base.__dict__,
               "dam_break": dam, "incline": incl, "orifice": orif, "rest": rest, "episode_start": start, "floor_film": film,
               "seconds": round(time.perf_counter() - t0, 1)}

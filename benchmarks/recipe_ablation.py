@@ -26,8 +26,8 @@ from pathlib import Path  # noqa: E402
 
 import torch  # noqa: E402
 
-from fluidmanip import checkpoint as C  # noqa: E402
-from fluidmanip.evaluation import suite as S  # noqa: E402
+from fluidmanip import checkpoint  # noqa: E402
+from fluidmanip.evaluation import suite  # noqa: E402
 from fluidmanip.evaluation.probes import free_fall  # noqa: E402
 from fluidmanip.files import write_text  # noqa: E402
 
@@ -57,25 +57,25 @@ def main() -> None:
         ap.error("give NAME=CHECKPOINT rows, or --merge with ablation.json files")
     if args.merge:
         rows = [r for path in args.merge for r in json.loads(path.read_text())]
-        base = C.load(rows[0]["checkpoint"])["config"]
+        base = checkpoint.load(rows[0]["checkpoint"])["config"]
         for r in rows:
-            cfg = C.load(r["checkpoint"])["config"]
+            cfg = checkpoint.load(r["checkpoint"])["config"]
             r["differs"] = {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)}
         names = list(rows[0]["sets"])
         write_tables(rows, names, args.out)
         return
     torch.set_num_threads(args.threads)
     ckpts = dict(r.split("=", 1) for r in args.rows)
-    sets = S.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
-    rollouts = S.run_rollouts({k: Path(v) for k, v in ckpts.items()}, sets, args.out, episodes=args.episodes)
-    summary = S.summarize(rollouts)
+    sets = suite.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
+    rollouts = suite.run_rollouts({k: Path(v) for k, v in ckpts.items()}, sets, args.out, episodes=args.episodes)
+    summary = suite.summarize(rollouts)
     base = None
     rows = []
     for name, path in ckpts.items():
-        ck = C.load(path)
+        ck = checkpoint.load(path)
         cfg = ck["config"]
         base = base or cfg
-        sim, _ = C.simulator_from_checkpoint(path)
+        sim, _ = checkpoint.simulator_from_checkpoint(path)
         rows.append({"name": name, "checkpoint": path, "steps": int(ck["step"]),
                      "differs": {k: cfg.get(k) for k in OPTIONS if cfg.get(k) != base.get(k)},
                      "free_fall": free_fall(sim, float(ck["spacing"])), "sets": summary[name]})

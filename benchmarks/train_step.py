@@ -32,7 +32,7 @@ from fluidmanip.graph.build import batch_graphs  # noqa: E402
 from fluidmanip.models import mlp as MLP  # noqa: E402
 from fluidmanip.models.registry import build_model  # noqa: E402
 from fluidmanip.simulator import gravity_tensor, make_graph, prepare_meshes  # noqa: E402
-from fluidmanip.training.config import TrainConfig  # noqa: E402
+from fluidmanip.training.train_config import TrainConfig  # noqa: E402
 from fluidmanip.training.train import model_args_for, sample_window, settings_for, unrolled_inputs  # noqa: E402
 
 STAGES = ("data", "graph", "forward", "backward", "optimizer")

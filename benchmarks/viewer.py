@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from fluidmanip.atomic import atomic_file  # noqa: E402
-from fluidmanip.data import episodes as E  # noqa: E402
+from fluidmanip.data import episodes  # noqa: E402
 from fluidmanip.data.trajectories import ROLLOUT_FORMAT  # noqa: E402
 from fluidmanip.viewer.browser import (browser_unavailable, headless_page, particle_mask, scene_region,  # noqa: E402
                                        screenshot, wait_for)
@@ -53,7 +53,7 @@ def write_rollout(path: Path, particles: int, frames: int, spacing: float = 0.00
     t = np.arange(frames) * DT
     box = trimesh.creation.box([0.12, 0.12, 0.12])
     box.apply_translation([0, 0, 0.06])
-    objects = [E.ObjectInfo("box", "box", True, False)]
+    objects = [episodes.ObjectInfo("box", "box", True, False)]
     meshes = {"box": (np.asarray(box.vertices, np.float32), np.asarray(box.faces, np.int32))}
     poses = np.zeros((frames, 1, 7))
     poses[:, 0, 6] = 1.0
@@ -61,14 +61,14 @@ def write_rollout(path: Path, particles: int, frames: int, spacing: float = 0.00
     rng = np.random.default_rng(0)
     phase = rng.uniform(0, 2 * np.pi, particles)
     with h5py.File(path, "w") as f:
-        E.write_root(f, {"scene": "viewer-benchmark", "dt": DT, "spacing": spacing, "gravity": np.array([0, 0, -9.81]),
+        episodes.write_root(f, {"scene": "viewer-benchmark", "dt": DT, "spacing": spacing, "gravity": np.array([0, 0, -9.81]),
                          "solver": {}, "generator": {"kind": "benchmark"}})
         f.attrs["format"] = ROLLOUT_FORMAT
         pos = np.empty((frames, particles, 3), np.float32)
         for i, ti in enumerate(t):
             wave = 0.01 * np.sin(2 * np.pi * 0.5 * ti + phase)[:, None] * [1.0, 0.3, 0.5]
             pos[i] = block + wave + poses[i, 0, :3]
-        E.write_episode(f, 0, pos, poses, objects, meshes, {"seed": 0})
+        episodes.write_episode(f, 0, pos, poses, objects, meshes, {"seed": 0})
         lag = np.linspace(0, 0.01, frames, dtype=np.float32)[:, None, None]
         f["episodes/00000"].create_dataset("predicted", data=pos + lag, compression="gzip", compression_opts=1,
                                            shuffle=True, chunks=(16, particles, 3))

@@ -1,6 +1,6 @@
 # Cement mixer (the paper's failure case): the same Full model with the paper's liquid-object features
 # and with the closest surface point's velocity added, trained on the spinning drum.
-# Ground truth: no-slip drum wall (wall_friction .inf), XSPH viscosity 0.1, spin 4-10 rad/s (scenes/catalog.py).
+# Ground truth: no-slip drum wall (wall_friction .inf), XSPH viscosity 0.1, spin 4-10 rad/s (scenes/families.py).
 # Data:
 #   fluidmanip generate --scene cement_mixer --episodes 20 --seed 1 --out data/cement_mixer-train.h5 --workers 2
 #   fluidmanip generate --scene cement_mixer --episodes 1 --seed 2 --out data/cement_mixer-test.h5

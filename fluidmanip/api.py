@@ -21,7 +21,7 @@ import numpy as np
 from fluidmanip.evaluation.metrics import chamfer
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.settling import FRICTION_KEY, VISCOSITY_KEY, run_params, settle
-from fluidmanip.scenes.catalog import REFERENCE_SPACING
+from fluidmanip.scenes.families import REFERENCE_SPACING
 from fluidmanip.scenes.scene import Scene
 from fluidmanip.simulator import LearnedSimulator
 from fluidmanip.state import Simulator, State, simulate_frames
@@ -46,7 +46,7 @@ def scene(family_or_yaml: str | Path, seed: int = 0, episode: int = 0, frames: i
         device: Warp device for settling.
     """
     from fluidmanip.data.generate import episode_config, scene_source
-    from fluidmanip.scenes.config import build_scene
+    from fluidmanip.scenes.scene_config import build_scene
 
     params = params or PBFParams(spacing=spacing)
     cfg = episode_config(scene_source(str(family_or_yaml)), int(seed), int(episode), params.spacing, frames)

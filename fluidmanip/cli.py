@@ -97,7 +97,7 @@ def _warp_device(name: str) -> str:
 def _solver_params(args):
     from dataclasses import replace
 
-    from fluidmanip.config import load_yaml, to_dict
+    from fluidmanip.typed_config import load_yaml, to_dict
     from fluidmanip.groundtruth.params import PBFParams
 
     params = load_yaml(PBFParams, args.solver_config) if args.solver_config else PBFParams()
@@ -146,7 +146,7 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_meshes(args) -> int:
-    from fluidmanip.geometry.catalog import CATALOG, get_mesh
+    from fluidmanip.geometry.mesh_catalog import CATALOG, get_mesh
 
     for name, entry in CATALOG.items():
         m = get_mesh(name)
@@ -155,7 +155,7 @@ def cmd_meshes(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from fluidmanip.scenes.catalog import FAMILIES
+    from fluidmanip.scenes.families import FAMILIES
 
     for name, fam in FAMILIES.items():
         print(f"{name:15s} {fam.description}")
@@ -216,8 +216,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from fluidmanip.config import load_yaml, parse_overrides
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.typed_config import load_yaml, parse_overrides
+    from fluidmanip.training.train_config import TrainConfig
 
     cfg = load_yaml(TrainConfig, args.config, parse_overrides(args.set))
     _torch_device(cfg.device, "device:")
@@ -300,7 +300,7 @@ def cmd_evaluate(args) -> int:
 
 
 def _evaluate_suite(args) -> int:
-    from fluidmanip.evaluation import suite as S
+    from fluidmanip.evaluation import suite
 
     models = [m for m in (args.models or "").split(",") if m]
     ckpts = [Path(c) for c in (args.checkpoints or "").split(",") if c]
@@ -308,15 +308,15 @@ def _evaluate_suite(args) -> int:
         raise FluidmanipError(f"--models and --checkpoints must list the same number of entries ({len(models)} vs {len(ckpts)})")
     out = args.out or Path("results") / args.suite
     only = [n for n in (args.sets or "").split(",") if n]
-    sets = S.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers, only or None)
-    rollouts = S.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
+    sets = suite.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers, only or None)
+    rollouts = suite.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
                               args.project_crossings, episodes=args.episodes)
     if args.only_rollouts:
         return 0
-    summary = S.summarize(rollouts)
-    summary = S.with_earlier_rows(summary, out) if args.references_only else summary
-    written = S.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
-    print(S.table1(summary, list(sets)))
+    summary = suite.summarize(rollouts)
+    summary = suite.with_earlier_rows(summary, out) if args.references_only else summary
+    written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
+    print(suite.table1(summary, list(sets)))
     for w in written:
         print(w)
     return 0
@@ -375,21 +375,21 @@ def _named_checkpoints(text: str) -> dict[str, Path]:
 
 
 def cmd_experiment(args) -> int:
-    from fluidmanip.evaluation import experiments as X
+    from fluidmanip.evaluation import experiments
 
     ckpts = _named_checkpoints(args.checkpoints)
     if args.which == "two-jugs":
         if len(ckpts) != 1:
             raise FluidmanipError("two-jugs takes one checkpoint, e.g. --checkpoints full=fluidmanip/assets/demo_model.pt")
-        result = X.two_jugs(next(iter(ckpts.values())), args.out, frames=args.frames)
+        result = experiments.two_jugs(next(iter(ckpts.values())), args.out, frames=args.frames)
         print(json.dumps(result, indent=1))
         return 0
     if args.which == "cement-mixer":
-        result = X.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames,
+        result = experiments.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames,
                                 projected=True if args.project_crossings else None)
         print(json.dumps({k: v["mean_rad_s"] for k, v in result.items()}, indent=1))
     else:
-        result = X.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
+        result = experiments.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
         print(json.dumps(result, indent=1))
     return 0
 
@@ -509,7 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
     im.set_defaults(func=cmd_import)
 
     t = sub.add_parser("train", help="train a learned simulator (one process, or several through torchrun)")
-    t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/config.py)")
+    t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/train_config.py)")
     t.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="replace a config entry, e.g. --set model=gns --set out=runs/small/gns (repeatable)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from fluidmanip.config import to_dict
+from fluidmanip.typed_config import to_dict
 
 ASSETS = Path(__file__).parent / "assets"
 DEMO_CHECKPOINT = ASSETS / "demo_model.pt"
@@ -27,7 +27,7 @@ def held_out_pour(seed: int, frames: int):
     """The first episode of the rotation family under ``seed`` that pours into the cup."""
     from dataclasses import replace
 
-    from fluidmanip.scenes.catalog import generate_config
+    from fluidmanip.scenes.families import generate_config
 
     for i in range(100):
         cfg = generate_config("rotation", seed, i)
@@ -40,7 +40,7 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     from fluidmanip.data.episodes import EpisodeFile
     from fluidmanip.data.generate import generate
     from fluidmanip.errors import DataError
-    from fluidmanip.evaluation import comparison as C
+    from fluidmanip.evaluation import comparison
     from fluidmanip.evaluation.evaluate import evaluate_file, reference_results, write_report
     from fluidmanip.rollout import rollout_file
     from fluidmanip.checkpoint import simulator_from_checkpoint
@@ -80,9 +80,9 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     t3 = time.perf_counter()
     row = result["episodes"][0]
     chamfer = {name: r["chamfer_mm_mean"] for name, r in references.items()}
-    kinds = {name: C.PredictorKind(r["kind"]) for name, r in references.items()}
-    trivial = C.best(chamfer, kinds, C.TRIVIAL)
-    floor = C.best(chamfer, kinds, C.FLOOR)
+    kinds = {name: comparison.PredictorKind(r["kind"]) for name, r in references.items()}
+    trivial = comparison.best(chamfer, kinds, comparison.TRIVIAL)
+    floor = comparison.best(chamfer, kinds, comparison.FLOOR)
     report = {
         "particles": row["particles"],
         "frames": row["frames"],

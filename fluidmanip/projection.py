@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import crossing_faces
 from fluidmanip.graph.build import SceneMeshes
 
@@ -39,17 +39,17 @@ def project_crossings(x_prev: torch.Tensor, x_next: torch.Tensor, pose_prev: tor
         tri = meshes.vertices[k][meshes.faces[k][face[hit]]]  # [E, 3, 3] body frame
         n = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=-1)
         n = n / torch.linalg.norm(n, dim=-1, keepdim=True)
-        p0 = TP.apply_inverse(pose_prev[k], x_prev[hit])
-        p1 = TP.apply_inverse(pose_next[k], x_next[hit])
+        p0 = torch_pose.apply_inverse(pose_prev[k], x_prev[hit])
+        p1 = torch_pose.apply_inverse(pose_next[k], x_next[hit])
         if slip:
             # The end point moved back along the normal onto the plane offset in front of the face.
             depth = ((p1 - tri[:, 0]) * n).sum(-1, keepdim=True) - offset
-            fixed = TP.apply(pose_next[k], p1 - depth * n)
+            fixed = torch_pose.apply(pose_next[k], p1 - depth * n)
         else:
             d = p1 - p0
             # Intersection of the body-relative path with the face's plane, then the offset along the normal.
             t = ((tri[:, 0] - p0) * n).sum(-1, keepdim=True) / (d * n).sum(-1, keepdim=True)
-            fixed = TP.apply(pose_next[k], p0 + t * d + offset * n)
+            fixed = torch_pose.apply(pose_next[k], p0 + t * d + offset * n)
         x_next = x_next.index_copy(0, hit, fixed)
         corrected += int(hit.numel())
     return x_next, corrected

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from fluidmanip.atomic import atomic_file, remove_stale_temporaries, require_space
-from fluidmanip.data import episodes as E
+from fluidmanip.data import episodes as episode_format
 from fluidmanip.errors import ConfigError, DataError, NonFiniteError
 from fluidmanip.graph.build import HISTORY
 from fluidmanip.state import EpisodeSimulator, simulate_frames
@@ -124,7 +124,7 @@ def _check_finite(x: np.ndarray, t: int) -> None:
 def _is_rollout_file(path: Path) -> bool:
     try:
         with h5py.File(path, "r") as f:
-            return E._str(f.attrs.get("format", "")) == ROLLOUT_FORMAT
+            return episode_format._str(f.attrs.get("format", "")) == ROLLOUT_FORMAT
     except OSError:
         return False
 
@@ -167,17 +167,17 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
     episode, or when the disk cannot hold the result; a prediction that turns non-finite leaves ``out`` untouched.
     """
     check_output(out, data, checkpoint or None)
-    with E.EpisodeFile(data) as ef:
+    with episode_format.EpisodeFile(data) as ef:
         names = _selected(ef, episodes)
         for n in names:
-            E.check_layout(ef.f, n, ef.path)
+            episode_format.check_layout(ef.f, n, ef.path)
         size = sum(2 * ef.f["episodes"][n]["positions"].size * 4 + ef.f["episodes"][n]["poses"].size * 8 for n in names)
     remove_stale_temporaries(out)
     require_space(out, size + (1 << 20), "rollout file")
     with atomic_file(out) as tmp:
-        with E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
+        with episode_format.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
             meta = ef.meta
-            E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
+            episode_format.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
             f.attrs["format"] = ROLLOUT_FORMAT
             f.attrs["source"] = str(data)
             bar = None
@@ -194,7 +194,7 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
                 else:
                     pred, ms = rollout(sim, ep.positions, ep.poses, frames, stop_nonfinite=stop_nonfinite)
                 n = len(pred)
-                E.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,
+                episode_format.write_episode(f, int(name), ep.positions[:n], ep.poses[:n], list(ep.objects), ep.meshes,
                                 {k: v for k, v in ep.attrs.items() if k in ("seed", "config", "scene")})
                 g = f["episodes"][name]
                 g.create_dataset("predicted", data=pred, compression="gzip", compression_opts=1, shuffle=True)
@@ -208,7 +208,7 @@ def rollout_file(sim: EpisodeSimulator, data: str | Path, out: str | Path, check
     return Path(out)
 
 
-def _selected(ef: E.EpisodeFile, episodes: list[int] | None) -> list[str]:
+def _selected(ef: episode_format.EpisodeFile, episodes: list[int] | None) -> list[str]:
     if not ef.names:
         raise DataError(f"{ef.path} holds no complete episode; nothing to roll out")
     if episodes is None:
@@ -224,14 +224,14 @@ def _selected(ef: E.EpisodeFile, episodes: list[int] | None) -> list[str]:
 
 def open_rollouts(path: str | Path) -> h5py.File:
     """Open a rollout file (clear errors for other files)."""
-    return E.open_file(path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")
+    return episode_format.open_file(path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")
 
 
 def check_rollout_file(path: str | Path) -> None:
     """Refuse a rollout file that cannot be scored: not a rollout file, no complete episode, an episode without
     ``predicted`` or with prediction and truth of other shapes, too short to hold a predicted frame, or non-finite."""
     with open_rollouts(path) as f:
-        names = E.complete_episodes(f)
+        names = episode_format.complete_episodes(f)
         if not names:
             raise DataError(f"{path} holds no complete episode; nothing to evaluate")
         for name in names:
@@ -246,6 +246,6 @@ def check_rollout_file(path: str | Path) -> None:
                 raise DataError(f"{path}: episode {name} has {pred.shape[0]} frames, none predicted (the first "
                                 f"{HISTORY + 1} are copied); roll out at least {HISTORY + 2}")
             for what, ds in (("predicted", pred), ("positions", true), ("poses", g["poses"])):
-                bad = E.first_nonfinite(ds[()])
+                bad = episode_format.first_nonfinite(ds[()])
                 if bad is not None:
                     raise DataError(f"{path}: episode {name} has non-finite {what} (first at frame {bad})")

@@ -31,7 +31,7 @@ def write_tiny_scene(d: Path, frames: int = 30, particles: int = 250) -> Path:
 
 def small_config(tiny_dataset, out, **kw):
     """A training config of a few steps of a tiny model on the tiny dataset."""
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train_config import TrainConfig
 
     base = dict(train=(str(tiny_dataset),), valid=str(tiny_dataset), out=str(out), latent=16, processor_steps=2,
                 steps=8, batch_size=2, stats_samples=8, checkpoint_every=4, valid_every=4, valid_windows=2,

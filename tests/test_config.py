@@ -1,9 +1,9 @@
 import pytest
 
-from fluidmanip.config import dump_yaml, from_dict, load_yaml
+from fluidmanip.typed_config import dump_yaml, from_dict, load_yaml
 from fluidmanip.errors import ConfigError
 from fluidmanip.groundtruth.params import PBFParams
-from fluidmanip.scenes.config import SceneConfig
+from fluidmanip.scenes.scene_config import SceneConfig
 
 
 def test_round_trip_and_unknown_keys(tmp_path):
@@ -33,7 +33,7 @@ def test_nested_scene_config_and_missing_keys():
 def test_shipped_training_configs_parse():
     from pathlib import Path
 
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train_config import TrainConfig
 
     root = Path(__file__).resolve().parents[1] / "configs"
     for path in sorted(root.glob("*.yaml")):
@@ -42,8 +42,8 @@ def test_shipped_training_configs_parse():
 
 
 def test_command_line_overrides():
-    from fluidmanip.config import parse_overrides
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.typed_config import parse_overrides
+    from fluidmanip.training.train_config import TrainConfig
 
     over = parse_overrides(["model=gns", "out=runs/small/gns", "steps=10", "lr_init=1e-3"])
     cfg = load_yaml(TrainConfig, "configs/small.yaml", over)

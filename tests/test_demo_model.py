@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fluidmanip.config import to_dict
+from fluidmanip.typed_config import to_dict
 from fluidmanip.demo import DEMO_CHECKPOINT, DEMO_SEED, held_out_pour
 
 FRAMES = 30

@@ -13,15 +13,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.scenes.seeding import classify_points, lattice
 
 
 def in_cup(body: BodyMesh, pose: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """``[N]`` bool: particles inside the cup's cavity, below its rim (the body's top in its own frame)."""
-    local = P.apply_inverse(pose, positions)
-    clear, enclosed = classify_points(body, P.IDENTITY, local, 0.0)
+    local = pose_math.apply_inverse(pose, positions)
+    clear, enclosed = classify_points(body, pose_math.IDENTITY, local, 0.0)
     below_rim = local[:, 2] <= float(body.vertices[:, 2].max())
     return clear & enclosed & below_rim
 
@@ -35,7 +35,7 @@ def cavity_volume(body: BodyMesh, pitch: float = 0.002) -> float:
 def _cavity_volume(_key, body: BodyMesh, pitch: float) -> float:
     v = body.vertices
     pts = lattice(v.min(0), v.max(0), pitch)
-    return float(in_cup(body, P.IDENTITY, pts).sum()) * pitch**3
+    return float(in_cup(body, pose_math.IDENTITY, pts).sum()) * pitch**3
 
 
 def fill_fraction(body: BodyMesh, pose: np.ndarray, positions: np.ndarray, spacing: float, cavity: float | None = None) -> float:

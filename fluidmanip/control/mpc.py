@@ -46,7 +46,7 @@ import numpy as np
 import torch
 from torch.utils.checkpoint import checkpoint
 
-from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.geometry import torch_pose
 from fluidmanip.simulator import LearnedSimulator, advance
 
 
@@ -89,9 +89,9 @@ def tilt_poses(pose0: torch.Tensor, task: PourTask, theta: torch.Tensor) -> torc
     axis = torch.as_tensor(task.axis, dtype=theta.dtype, device=theta.device)
     axis = axis / torch.linalg.norm(axis)
     pivot_b = torch.as_tensor(task.pivot, dtype=theta.dtype, device=theta.device)
-    c = TP.apply(pose0, pivot_b)
-    q = TP.quat_mul(TP.quat_from_rotvec(axis * theta[:, None]), pose0[3:].expand(theta.shape[0], 4))
-    p = c - TP.quat_rotate(q, pivot_b.expand(theta.shape[0], 3))
+    c = torch_pose.apply(pose0, pivot_b)
+    q = torch_pose.quat_mul(torch_pose.quat_from_rotvec(axis * theta[:, None]), pose0[3:].expand(theta.shape[0], 4))
+    p = c - torch_pose.quat_rotate(q, pivot_b.expand(theta.shape[0], 3))
     return torch.cat([p, q], -1)
 
 
@@ -204,7 +204,7 @@ def rollout_cost(sim: LearnedSimulator, hist: torch.Tensor, pose_hist: torch.Ten
                                          use_reentrant=False)
         else:
             hist, pose_hist = _step(sim, sim.meshes, hist, pose_hist, control)
-        cost = per_frame(cost, hist[-1], jug[t], theta[t], TP.apply(jug[t], target_b), settings)
+        cost = per_frame(cost, hist[-1], jug[t], theta[t], torch_pose.apply(jug[t], target_b), settings)
     return cost, hist[-1]
 
 

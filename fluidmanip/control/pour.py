@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -11,8 +10,9 @@ from typing import Callable
 import numpy as np
 import torch
 
-from fluidmanip.config import to_dict
-from fluidmanip.scenes.config import ObjectConfig, SceneConfig, build_scene
+from fluidmanip.atomic import atomic_file
+from fluidmanip.typed_config import to_dict
+from fluidmanip.scenes.scene_config import ObjectConfig, SceneConfig, build_scene
 from fluidmanip.scenes.scene import Scene
 
 
@@ -23,8 +23,8 @@ POUR_PARTICLES = 1300
 
 def pour_scene(seed: int, frames: int, particles: int = POUR_PARTICLES) -> tuple[SceneConfig, dict]:
     """Vase jug upright beside the Martini cup (the training layout), held still; and the task geometry."""
-    from fluidmanip.scenes.catalog import pour_layout, count, floor
-    from fluidmanip.scenes.config import FillConfig
+    from fluidmanip.scenes.families import pour_layout, count, floor
+    from fluidmanip.scenes.scene_config import FillConfig
 
     rng = np.random.default_rng(seed)
     jug, cup, d, pivot = pour_layout(rng, "vase", "martini")
@@ -176,9 +176,8 @@ def report_pour(out: Path, checkpoint: Path, target: float, frames: int, seed: i
                 for k, o in enumerate(rep.scene.objects)]
         render_video(out / "pour.mp4", [(gt_label, rep.gt_positions), (model_label, rep.model_positions)], objs,
                      stride=2)
-    tmp = out / "report.json.tmp"
-    tmp.write_text(json.dumps(report, indent=1))
-    os.replace(tmp, out / "report.json")
+    with atomic_file(out / "report.json") as tmp:
+        tmp.write_text(json.dumps(report, indent=1))
     return report
 
 

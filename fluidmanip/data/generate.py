@@ -29,8 +29,8 @@ import h5py
 import numpy as np
 
 from fluidmanip.atomic import atomic_file, pid_alive, remove_stale_temporaries, require_space
-from fluidmanip.config import dump_yaml, to_dict
-from fluidmanip.data import episodes as E
+from fluidmanip.typed_config import dump_yaml, to_dict
+from fluidmanip.data import episodes as episode_format
 from fluidmanip.errors import ConfigError, DataError, NonFiniteError, ResourceError
 from fluidmanip.groundtruth.params import PBFParams
 
@@ -41,26 +41,26 @@ def scene_source(scene: str) -> dict:
     if path.suffix in (".yaml", ".yml"):
         if not path.is_file():
             raise DataError(f"scene file {path} does not exist")
-        from fluidmanip.scenes.config import load_scene_config
+        from fluidmanip.scenes.scene_config import load_scene_config
 
         cfg = load_scene_config(path)  # validates early, in the parent process
         return {"kind": "file", "name": cfg.name, "text": path.read_text()}
-    from fluidmanip.scenes.catalog import get_family
+    from fluidmanip.scenes.families import get_family
 
     get_family(scene)
     return {"kind": "family", "name": scene}
 
 
 def episode_config(source: dict, seed: int, index: int, spacing: float, frames: int | None):
-    from fluidmanip.config import from_dict
+    from fluidmanip.typed_config import from_dict
     import yaml
 
     if source["kind"] == "family":
-        from fluidmanip.scenes.catalog import generate_config
+        from fluidmanip.scenes.families import generate_config
 
         cfg = generate_config(source["name"], seed, index, spacing)
     else:
-        from fluidmanip.scenes.config import SceneConfig
+        from fluidmanip.scenes.scene_config import SceneConfig
 
         cfg = from_dict(SceneConfig, yaml.safe_load(source["text"]))
         cfg = dataclasses.replace(cfg, info={**cfg.info, "seed": seed, "episode": index})
@@ -94,9 +94,9 @@ def file_meta(source: dict, seed: int, params: PBFParams, frames: int | None) ->
 def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, device: str, frames: int | None,
                      part_path: str) -> dict:
     """Worker: build, simulate and write one episode to ``part_path`` atomically."""
-    from fluidmanip.config import from_dict
+    from fluidmanip.typed_config import from_dict
     from fluidmanip.groundtruth.solver import PBFSolver
-    from fluidmanip.scenes.config import build_scene
+    from fluidmanip.scenes.scene_config import build_scene
 
     params = from_dict(PBFParams, params_dict)
     cfg = episode_config(source, seed, index, params.spacing, frames)
@@ -112,18 +112,19 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
         state = solver.step(state, scene.poses[t])
         positions[t] = state.positions
     t2 = time.perf_counter()
-    bad = E.first_nonfinite(positions)
+    bad = episode_format.first_nonfinite(positions)
     if bad is not None:
         raise NonFiniteError(f"episode {index} of scene '{cfg.name}': the ground truth turned non-finite at frame {bad}; "
                              "nothing of it was written (a motion too fast for the substeps? raise substeps in --solver-config)")
-    objects = [E.ObjectInfo(o.name, E.mesh_key(o.mesh), o.kinematic, o.plane) for o in scene.objects]
-    meshes = {E.mesh_key(o.mesh): (o.vertices, o.faces) for o in scene.objects}
+    objects = [episode_format.ObjectInfo(o.name, episode_format.mesh_key(o.mesh), o.kinematic, o.plane)
+               for o in scene.objects]
+    meshes = {episode_format.mesh_key(o.mesh): (o.vertices, o.faces) for o in scene.objects}
     meta = file_meta(source, seed, params, frames)
     meta["dt"] = cfg.dt
     require_space(part_path, positions.nbytes + scene.poses.nbytes + (1 << 20), "episode part")
     with atomic_file(part_path) as tmp, h5py.File(tmp, "w") as f:
-        E.write_root(f, meta)
-        E.write_episode(f, index, positions, scene.poses, objects, meshes,
+        episode_format.write_root(f, meta)
+        episode_format.write_episode(f, index, positions, scene.poses, objects, meshes,
                         {"seed": seed, "config": dump_yaml(cfg), "scene": cfg.name, "viscosity": run_params.xsph, "friction": run_params.friction,
                          "substeps": run_params.substeps, "speed_clamped": solver.clamped_total})
         f.flush()  # a full disk surfaces here, while the file's objects are open
@@ -132,7 +133,7 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
 
 
 def _same_settings(path: Path, meta: dict) -> None:
-    with E.EpisodeFile(path) as ef:
+    with episode_format.EpisodeFile(path) as ef:
         have = ef.meta
     # Compare through JSON, the form in which the file stores them.
     if have.get("generator") != json.loads(json.dumps(meta["generator"])) or have.get("solver") != json.loads(json.dumps(meta["solver"])):
@@ -145,7 +146,7 @@ def _stale(paths: list[Path], source: dict, seed: int, spacing: float, frames: i
     import h5py
     import yaml
 
-    from fluidmanip.scenes.config import scene_config_from_dict
+    from fluidmanip.scenes.scene_config import scene_config_from_dict
 
     # Compared as parsed configs, so fields added to SceneConfig since (at their defaults) do not count.
     def norm(text: str) -> dict:
@@ -167,12 +168,12 @@ def _present(out: Path, parts: Path, meta: dict) -> set[int]:
     done: set[int] = set()
     if out.exists():
         _same_settings(out, meta)
-        with E.EpisodeFile(out) as ef:
+        with episode_format.EpisodeFile(out) as ef:
             done |= {int(n) for n in ef.names}
     if parts.is_dir():
         for p in sorted(parts.glob("episode_*.h5")):
             try:
-                with E.EpisodeFile(p) as ef:
+                with episode_format.EpisodeFile(p) as ef:
                     names = ef.names
             except DataError:
                 continue  # a corrupt part is simply redone
@@ -236,9 +237,9 @@ def merge(out: Path, parts: Path, meta: dict) -> str | None:
         remove_stale_temporaries(out)
         require_space(out, sum(p.stat().st_size for p in sources) + (1 << 20), "merged file")
         with atomic_file(out) as tmp, h5py.File(tmp, "w") as dst:
-            E.write_root(dst, meta)
+            episode_format.write_root(dst, meta)
             for src_path in sources:
-                with E.EpisodeFile(src_path) as ef:
+                with episode_format.EpisodeFile(src_path) as ef:
                     if src_path != out:
                         dst.attrs["dt"] = ef.meta["dt"]
                     for key in ef.f["meshes"]:
@@ -342,7 +343,7 @@ def plan(source: dict, seed: int, params: PBFParams, frames: int | None) -> dict
     Motions are evaluated (non-finite poses are refused) and every fill's candidate lattice counted from its
     container's bounding box, so a mesh in the wrong units is caught before seeding allocates for it.
     """
-    from fluidmanip.scenes.config import initial_pose, resolve_mesh
+    from fluidmanip.scenes.scene_config import initial_pose, resolve_mesh
     from fluidmanip.scenes.motions import make_motion
 
     cfg = episode_config(source, seed, 0, params.spacing, frames)
@@ -352,14 +353,14 @@ def plan(source: dict, seed: int, params: PBFParams, frames: int | None) -> dict
     for o in cfg.objects:
         if o.motion is not None and o.kinematic:
             poses = make_motion(o.motion, initial_pose(o), cfg.frames, cfg.dt)
-            bad = E.first_nonfinite(poses)
+            bad = episode_format.first_nonfinite(poses)
             if bad is not None:
                 raise ConfigError(f"{where}: the motion of object {o.name!r} gives a non-finite pose at frame {bad} "
                                   "(NaN or inf among its parameters?)")
         if any(f.container == o.name for f in cfg.liquid):
-            from fluidmanip.geometry import pose as P
+            from fluidmanip.geometry import pose
 
-            v = P.apply(initial_pose(o), np.asarray(resolve_mesh(o.mesh, o.scale, o.thin_shell).vertices, np.float64))
+            v = pose.apply(initial_pose(o), np.asarray(resolve_mesh(o.mesh, o.scale, o.thin_shell).vertices, np.float64))
             boxes[o.name] = (v.min(0), v.max(0))
     sites = 0
     for fill in cfg.liquid:
@@ -469,7 +470,7 @@ def generate(scene: str, episodes: int, seed: int, out: str | Path, device: str 
     elif all_present:
         shutil.rmtree(parts, ignore_errors=True)
     # Complete means OUT itself holds every episode, not that parts of them lie about.
-    with E.EpisodeFile(out) if out.exists() else contextlib.nullcontext() as ef:
+    with episode_format.EpisodeFile(out) if out.exists() else contextlib.nullcontext() as ef:
         written = {int(x) for x in ef.names} if ef is not None else set()
     complete = all(i in written for i in range(episodes))
     return {

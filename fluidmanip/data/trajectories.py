@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from fluidmanip.data import episodes as E
+from fluidmanip.data import episodes
 from fluidmanip.errors import DataError
 
 # The format fluidmanip.rollout writes (not imported from there: that module pulls in torch).
@@ -59,7 +59,7 @@ class FrameReader:
         block = self._cache.get(c)
         if block is None:
             block = np.asarray(self.dataset[c * self.chunk:(c + 1) * self.chunk], dtype=np.float32)
-            bad = None if self._allow_nonfinite else E.first_nonfinite(block)
+            bad = None if self._allow_nonfinite else episodes.first_nonfinite(block)
             if bad is not None:
                 raise DataError(f"{self.dataset.file.filename}: {self.dataset.name} holds NaN or inf at frame "
                                 f"{c * self.chunk + bad}; run `fluidmanip inspect` on the file")
@@ -100,7 +100,7 @@ class EpisodeView:
     positions: h5py.Dataset
     predicted: h5py.Dataset | None
     poses: np.ndarray
-    objects: tuple[E.ObjectInfo, ...]
+    objects: tuple[episodes.ObjectInfo, ...]
     meshes: dict
     attrs: dict
 
@@ -136,21 +136,21 @@ class TrajectoryFile:
             raise DataError(f"{self.path} does not exist")
         try:
             with h5py.File(self.path, "r") as f:
-                fmt = E._str(f.attrs.get("format", ""))
+                fmt = episodes._str(f.attrs.get("format", ""))
         except OSError:
             raise DataError(f"{self.path} is not a readable HDF5 file (corrupt or truncated?)") from None
         if fmt == ROLLOUT_FORMAT:
-            self.f = E.open_file(self.path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")
+            self.f = episodes.open_file(self.path, ROLLOUT_FORMAT, "rollout", "fluidmanip rollout")
         else:
-            self.f = E.open_file(self.path)
+            self.f = episodes.open_file(self.path)
         self.is_rollout = fmt == ROLLOUT_FORMAT
         try:
-            self.meta = E.read_meta(self.f)
-            E.check_root(self.f, self.meta, self.path, "rollout" if self.is_rollout else "episode")
+            self.meta = episodes.read_meta(self.f)
+            episodes.check_root(self.f, self.meta, self.path, "rollout" if self.is_rollout else "episode")
         except BaseException:
             self.f.close()
             raise
-        self.names = E.complete_episodes(self.f)
+        self.names = episodes.complete_episodes(self.f)
         if not self.names:
             self.f.close()
             raise DataError(f"{self.path} holds no complete episode")
@@ -186,11 +186,11 @@ class TrajectoryFile:
     def episode(self, episode: int | str) -> EpisodeView:
         name = self.name_of(episode)
         g = self.f["episodes"][name]
-        E.check_layout(self.f, name, self.path)
+        episodes.check_layout(self.f, name, self.path)
         if self.is_rollout and "predicted" not in g:
             raise DataError(f"{self.path}: episode {name} has no 'predicted' dataset; write it again with `fluidmanip rollout`")
         objects = tuple(
-            E.ObjectInfo(E._str(n), E._str(m), bool(k), bool(p))
+            episodes.ObjectInfo(episodes._str(n), episodes._str(m), bool(k), bool(p))
             for n, m, k, p in zip(g.attrs["object_names"], g.attrs["object_meshes"], g.attrs["object_kinematic"],
                                   g.attrs["object_plane"])
         )
@@ -199,9 +199,9 @@ class TrajectoryFile:
                       for o in objects}
         except KeyError as exc:
             raise DataError(f"{self.path}: episode {name} names a mesh missing from /meshes ({exc})") from None
-        attrs = {k: (E._str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
+        attrs = {k: (episodes._str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
         poses = np.asarray(g["poses"][()], dtype=np.float64)
-        bad = E.first_nonfinite(poses)
+        bad = episodes.first_nonfinite(poses)
         if bad is not None:
             raise DataError(f"{self.path}: episode {name} has non-finite poses (NaN or inf, first at frame {bad})")
         positions = g["positions"]

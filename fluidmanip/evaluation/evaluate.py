@@ -22,7 +22,7 @@ import numpy as np
 
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.errors import DataError
-from fluidmanip.evaluation import comparison as C
+from fluidmanip.evaluation import comparison
 from fluidmanip.evaluation.metrics import (chamfer_curve, crossed_between, crossed_walls, inside_solids, neighbour_density,
                                            position_mse, poured_fraction)
 from fluidmanip.files import write_json, write_text
@@ -121,7 +121,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     scores = np.array([r["chamfer_mm"] for r in rows])
     return {
         "file": str(path),
-        "kind": rows[0]["kind"] if rows else C.LEARNED.value,
+        "kind": rows[0]["kind"] if rows else comparison.LEARNED.value,
         "solver": solver,  # the ground truth's settings (of the episodes the rollouts were scored against)
         "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
         "chamfer_mm_mean": float(np.nanmean(scores)),
@@ -169,8 +169,9 @@ def markdown(result: dict, references: dict[str, dict] | None = None) -> str:
         for name, r in references.items():
             lines.append(f"| {name} ({r['kind']}) | | | {r['chamfer_mm_mean']:.2f} ± {r['chamfer_mm_std']:.2f} | | | | | | |")
         values = {label: result["chamfer_mm_mean"], **{n: r["chamfer_mm_mean"] for n, r in references.items()}}
-        kinds = {label: C.PredictorKind(result.get("kind", "learned")), **{n: C.PredictorKind(r["kind"]) for n, r in references.items()}}
-        lines += ["", *C.verdict_lines({"mean over episodes": values}, kinds, "Chamfer distance", "{:.2f}")]
+        kinds = {label: comparison.PredictorKind(result.get("kind", "learned")),
+                 **{n: comparison.PredictorKind(r["kind"]) for n, r in references.items()}}
+        lines += ["", *comparison.verdict_lines({"mean over episodes": values}, kinds, "Chamfer distance", "{:.2f}")]
     return "\n".join(lines) + "\n"
 
 

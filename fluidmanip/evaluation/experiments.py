@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fluidmanip.config import to_dict
+from fluidmanip.typed_config import to_dict
 from fluidmanip.files import write_json
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.rollout import PredictorKind
 from fluidmanip.trivial.registry import REFERENCES, check_model_names, reference_rollouts
 
@@ -99,13 +99,13 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
                 drum = [i for i, m in enumerate(g.attrs["object_names"]) if _s(m) == "drum"][0]
                 poses = g["poses"][()][:, drum]
                 v = f["meshes"][_s(g.attrs["object_meshes"][drum])]["vertices"][()]
-                center = P.apply(poses, np.broadcast_to(0.5 * (v.min(0) + v.max(0)), (len(poses), 3)))
-                axes = P.quat_rotate(poses[:, 3:], np.broadcast_to([0.0, 0.0, 1.0], (len(poses), 3)))
+                center = pose.apply(poses, np.broadcast_to(0.5 * (v.min(0) + v.max(0)), (len(poses), 3)))
+                axes = pose.quat_rotate(poses[:, 3:], np.broadcast_to([0.0, 0.0, 1.0], (len(poses), 3)))
                 curves.setdefault(label, []).append(angular_velocity_curve(pos, center, axes, dt=1.0 / 60.0))
                 own.setdefault(label, []).append(angular_velocity_curve(g["positions"][()], center, axes, dt=1.0 / 60.0))
                 # The drum's own rate, for reference (same measure applied to its vertices).
                 if label == "ground truth":
-                    verts = np.stack([P.apply(p, v) for p in poses])
+                    verts = np.stack([pose.apply(p, v) for p in poses])
                     curves.setdefault("drum", []).append(angular_velocity_curve(verts, center, axes, dt=1.0 / 60.0))
                     own.setdefault("drum", []).append(own["ground truth"][-1])
     mean = {k: np.mean(np.stack(c), 0) for k, c in curves.items()}
@@ -146,7 +146,7 @@ ONE_STEP_MEASURES = {
 def tunnelling(checkpoints: dict[str, Path], out: Path, speeds=(1.0, 2.0, 4.0, 8.0), episodes: int = 2, seed: int = 2,
                frames: int | None = 200) -> dict:
     from fluidmanip.evaluation.evaluate import evaluate_file
-    from fluidmanip.scenes.catalog import generate_config
+    from fluidmanip.scenes.families import generate_config
     from fluidmanip.viz.render import plot_curves
 
     out.mkdir(parents=True, exist_ok=True)
@@ -216,8 +216,8 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
     import h5py
 
     from fluidmanip.evaluation.evaluate import evaluate_file
-    from fluidmanip.scenes.catalog import generate_config
-    from fluidmanip.scenes.config import solo_configs
+    from fluidmanip.scenes.families import generate_config
+    from fluidmanip.scenes.scene_config import solo_configs
     from fluidmanip.viz.render import RenderObject, render_snapshots, render_video
 
     out.mkdir(parents=True, exist_ok=True)

@@ -37,7 +37,7 @@ def inside_solids(positions: np.ndarray, poses: np.ndarray, bodies: list, planes
 
     ``bodies[k]`` is a :class:`fluidmanip.geometry.query.BodyMesh` (ignored where ``planes[k]``).
     """
-    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import pose
     from fluidmanip.geometry.query import closest_points
 
     walls = np.zeros(positions.shape[:2], dtype=bool)
@@ -45,7 +45,7 @@ def inside_solids(positions: np.ndarray, poses: np.ndarray, bodies: list, planes
     for t, x in enumerate(positions):
         for k, body in enumerate(bodies):
             if planes[k]:
-                floors[t] |= P.apply_inverse(poses[t, k], x)[:, 2] < 0.0
+                floors[t] |= pose.apply_inverse(poses[t, k], x)[:, 2] < 0.0
             else:
                 walls[t] |= closest_points(body, poses[t, k], x, max_dist=0.05).signed_distance < 0.0
     return walls, floors
@@ -95,12 +95,12 @@ def poured_fraction(positions: np.ndarray, poses: np.ndarray, vertices: np.ndarr
     ``positions`` ``[T, N, 3]`` world; ``poses`` ``[T, 7]`` the container's poses; ``vertices`` ``[V, 3]`` its
     body-frame vertices. For a jug this is the share poured out.
     """
-    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import pose
 
     lo, hi = np.min(vertices, 0), np.max(vertices, 0)
     out = np.empty(len(positions))
     for t, x in enumerate(positions):
-        local = P.apply_inverse(poses[t], np.asarray(x, np.float64))
+        local = pose.apply_inverse(poses[t], np.asarray(x, np.float64))
         out[t] = 1.0 - np.all((local > lo) & (local < hi), axis=1).mean()
     return out
 

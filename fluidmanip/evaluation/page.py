@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation import comparison as C
+from fluidmanip.evaluation import comparison
 from fluidmanip.atomic import atomic_file
 from fluidmanip.files import write_text
 
@@ -49,19 +49,19 @@ def _provenance(folder: Path) -> list[str]:
 
 
 def _by_kind(names, kinds: dict) -> list[str]:
-    order = [C.LEARNED, C.TRIVIAL, C.FLOOR]
+    order = [comparison.LEARNED, comparison.TRIVIAL, comparison.FLOOR]
     return sorted(names, key=lambda n: order.index(kinds[n]) if kinds.get(n) in order else -1)
 
 
 def _label(name: str, kind) -> str:
-    return name if kind in (C.LEARNED, None) else f"{name} ({kind.value})"
+    return name if kind in (comparison.LEARNED, None) else f"{name} ({kind.value})"
 
 
 def _novel(root: Path) -> list[str]:
     res = _read(root / "novel" / "results.json")
     if res is None:
         return ["(missing: run `fluidmanip evaluate --suite novel`)"]
-    kinds = {m: C.kind_of(next(iter(sets.values()), {}), m) for m, sets in res.items()}
+    kinds = {m: comparison.kind_of(next(iter(sets.values()), {}), m) for m, sets in res.items()}
     lines = [*_provenance(root / "novel"),
              "| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | ms/step | episodes |",
              "|---|---|---|---|---|---|---|"]
@@ -74,7 +74,7 @@ def _novel(root: Path) -> list[str]:
                          f"{_num(r.get('ms_per_step'), '{:.0f}')} | "
                          f"{r.get('episodes', '')} |")
     table = {name: {m: res[m][name]["chamfer_mm_mean"] for m in res if name in res[m]} for name in tasks}
-    words = C.verdict_lines(table, kinds, "Chamfer distance, mm")
+    words = comparison.verdict_lines(table, kinds, "Chamfer distance, mm")
     lines += ["", *words] if words else ["", "(no trivial rows: rerun the suite command to add them)"]
     videos = sorted(p.name for p in (root / "novel").glob("video_*.mp4"))
     lines += ["", "Snapshots: " + ", ".join(f"`novel/{p.name}`" for p in sorted((root / "novel").glob("snapshots_*.png"))),
@@ -82,7 +82,8 @@ def _novel(root: Path) -> list[str]:
     tj = _read(root / "two_jugs" / "two_jugs.json")
     if tj:
         refs = list(dict.fromkeys(n for v in tj.values() for n in v.get("references", {})))
-        rkinds = {"learned": C.LEARNED, **{n: C.kind_of(v["references"][n]) for v in tj.values() for n in v.get("references", {})}}
+        rkinds = {"learned": comparison.LEARNED,
+                  **{n: comparison.kind_of(v["references"][n]) for v in tj.values() for n in v.get("references", {})}}
         lines += ["", "Two jugs, together and each jug's liquid alone (`two_jugs/two_jugs_solo.png`):", "", *_provenance(root / "two_jugs"),
                   "| scene | particles | learned Chamfer mm | " + " | ".join(_label(n, rkinds[n]) for n in refs) + " |",
                   "|---|---|---|" + "---|" * len(refs)]
@@ -91,7 +92,7 @@ def _novel(root: Path) -> list[str]:
                   for k, v in tj.items()]
         table = {k: {"learned": v["chamfer_mm"], **{n: e["chamfer_mm"] for n, e in v.get("references", {}).items()}}
                  for k, v in tj.items()}
-        words = C.verdict_lines(table, rkinds, "Chamfer distance, mm")
+        words = comparison.verdict_lines(table, rkinds, "Chamfer distance, mm")
         lines += ["", *words] if words else []
     return lines
 
@@ -101,7 +102,7 @@ def _cement(root: Path) -> list[str]:
     if res is None:
         return ["(missing: run `fluidmanip experiment cement-mixer`)"]
     spins = next(iter(res.values())).get("drum_rad_s", [])
-    kinds = {k: C.kind_of(v, k) for k, v in res.items()}
+    kinds = {k: comparison.kind_of(v, k) for k, v in res.items()}
     lines = [*_provenance(root / "cement_mixer"),
              "Angular velocity of the liquid about the drum axis after the 60-frame spin-up, mean over episodes, per "
              "episode, and the RMS gap to the ground-truth curve of the same episode (for the chaos floor: to the "
@@ -115,7 +116,8 @@ def _cement(root: Path) -> list[str]:
         lines.append(f"| {_label(k, kinds[k])} | {v['mean_rad_s']:.3f} | " + " | ".join(f"{e:.3f}" for e in eps) + " | "
                      + ("" if gap is None else f"{gap:.3f}") + " |")
     gaps = {k: v.get("rms_gap_to_ground_truth_rad_s", NAN) for k, v in res.items()}
-    words = C.verdict_lines({"cement mixer": gaps}, kinds, "RMS gap of the angular velocity, rad/s", "{:.3f}", " rad/s")
+    words = comparison.verdict_lines({"cement mixer": gaps}, kinds, "RMS gap of the angular velocity, rad/s", "{:.3f}",
+                                     " rad/s")
     lines += ["", *words] if words else ["", "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)"]
     return lines
 
@@ -134,7 +136,7 @@ def _tunnelling(root: Path) -> list[str]:
              "one step: enters or jumps a wall | one step: inside a wall |",
              "|---|---|---|---|---|---|---|---|"]
     nan = NAN
-    kinds = {who: C.kind_of(next(iter(rows.values()), {}), who) for who, rows in res.items()}
+    kinds = {who: comparison.kind_of(next(iter(rows.values()), {}), who) for who, rows in res.items()}
     for who in _by_kind(res, kinds):
         rows = res[who]
         for sp in speeds:
@@ -146,7 +148,7 @@ def _tunnelling(root: Path) -> list[str]:
     words = []
     for key, what in (("crossings", "particles crossing a wall per step"), ("step_crossings", "one step: entering or jumping a wall")):
         table = {f"{float(sp):g}×": {who: rows[sp].get(key, nan) for who, rows in res.items() if sp in rows} for sp in speeds}
-        words += ["", *C.verdict_lines(table, kinds, what, "{:.2g}", "")]  # fractions down to 1e-5: keep 2 digits
+        words += ["", *comparison.verdict_lines(table, kinds, what, "{:.2g}", "")]  # fractions down to 1e-5: keep 2 digits
     if not any(words):
         words = ["", "(no trivial rows: rerun `fluidmanip experiment tunnelling` to add them)"]
     return [*_provenance(root / "tunnelling"), *lines, *words]

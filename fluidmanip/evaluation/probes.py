@@ -19,7 +19,7 @@ def free_fall(sim, spacing: float, frames: int = 45, g: float = 9.81, dt: float 
     Returns the block's mean downward acceleration over the last 10 frames as a fraction of ``g``,
     its final speed against ``g t``, and how much its mean neighbour distance changed (compression).
     """
-    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import pose
     from fluidmanip.rollout import rollout
 
     floor = trimesh.creation.box([4.0, 4.0, 0.02])
@@ -29,7 +29,7 @@ def free_fall(sim, spacing: float, frames: int = 45, g: float = 9.81, dt: float 
     block = np.stack(np.meshgrid(*[np.arange(3) * spacing] * 3, indexing="ij"), -1).reshape(-1, 3) + [0, 0, 3.0]
     k = np.arange(frames, dtype=np.float64)[:, None, None]
     truth = block[None] - np.array([0, 0, 0.5 * g_frame]) * k * (k + 1)  # semi-implicit Euler from rest
-    poses = np.broadcast_to(P.make_pose([0, 0, 0]), (frames, 1, 7)).copy()
+    poses = np.broadcast_to(pose.make_pose([0, 0, 0]), (frames, 1, 7)).copy()
     pred, _ = rollout(sim, truth.astype(np.float32), poses, frames)
     z = pred[:, :, 2].astype(np.float64).mean(1)
     acc = -(z[2:] - 2 * z[1:-1] + z[:-2])[-10:].mean() / g_frame

@@ -14,7 +14,7 @@ import torch
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.geometry.oversample import oversample
 from fluidmanip.geometry.query import BodyMesh, closest_points
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.graph.neighbors import radius_pairs
 
 
@@ -41,7 +41,7 @@ def radius_study(path, r_l=np.linspace(1.0, 3.0, 9), r_ol=np.linspace(0.25, 4.0,
                 dist = np.full((len(solids), len(x)), np.inf)
                 for j, k in enumerate(solids):
                     dist[j] = np.abs(closest_points(bodies[k], ep.poses[t, k], x, max_dist=r_ol[-1] * spacing).signed_distance)
-                verts = np.concatenate([P.apply(ep.poses[t, k], dense[k]) for k in solids]) if solids else np.zeros((0, 3))
+                verts = np.concatenate([pose.apply(ep.poses[t, k], dense[k]) for k in solids]) if solids else np.zeros((0, 3))
                 for i, r in enumerate(r_ol):
                     contact[i] += float(np.sum(dist < r * spacing))
                     recv, _ = radius_pairs(xt, r * spacing, torch.as_tensor(verts))

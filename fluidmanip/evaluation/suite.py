@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fluidmanip.errors import ConfigError
-from fluidmanip.evaluation import comparison as C
+from fluidmanip.evaluation import comparison
 from fluidmanip.evaluation.evaluate import HISTORY, evaluate_file
 from fluidmanip.atomic import atomic_file
 from fluidmanip.files import write_json, write_text
@@ -162,15 +162,15 @@ def ground_truth_note(summary: dict) -> list[str]:
             "scored on the same episodes: compare them as orders of magnitude, not digit by digit."]
 
 
-def kinds(summary: dict) -> dict[str, C.PredictorKind | None]:
+def kinds(summary: dict) -> dict[str, comparison.PredictorKind | None]:
     """Each row's kind (learned, trivial, floor) from its results."""
-    return {m: C.kind_of(next(iter(rows.values()), {}), m) for m, rows in summary.items()}
+    return {m: comparison.kind_of(next(iter(rows.values()), {}), m) for m, rows in summary.items()}
 
 
 def _ordered(summary: dict) -> list[str]:
     """Learned models first, then the trivial predictors, then the floor."""
     k = kinds(summary)
-    order = [C.LEARNED, C.TRIVIAL, C.FLOOR]
+    order = [comparison.LEARNED, comparison.TRIVIAL, comparison.FLOOR]
     return sorted(summary, key=lambda m: order.index(k[m]) if k[m] in order else len(order))
 
 
@@ -179,10 +179,10 @@ def table1(summary: dict, sets: list[str]) -> str:
     the references' columns (marked by kind) and, in words, every learned value that loses to a trivial one."""
     models = _ordered(summary)
     k = kinds(summary)
-    heads = [m if k[m] is C.LEARNED else f"{m} ({k[m].value})" for m in models]
+    heads = [m if k[m] is comparison.LEARNED else f"{m} ({k[m].value})" for m in models]
     lines = ["| Test set | N | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(models)]
     for name in sets:
-        vals = [summary[m].get(name, {}).get("chamfer_mm_mean", np.nan) if k[m] is C.LEARNED else np.nan for m in models]
+        vals = [summary[m].get(name, {}).get("chamfer_mm_mean", np.nan) if k[m] is comparison.LEARNED else np.nan for m in models]
         best = int(np.nanargmin(vals)) if np.isfinite(vals).any() else -1
         n = next((summary[m][name]["particles"] for m in models if name in summary[m]), 0)
         cells = []
@@ -194,10 +194,10 @@ def table1(summary: dict, sets: list[str]) -> str:
             cells.append(f"**{cell}**" if i == best else cell)
         lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
     table = {name: {m: summary[m][name]["chamfer_mm_mean"] for m in models if name in summary[m]} for name in sets}
-    words = C.verdict_lines(table, k, "Chamfer distance, mm")
+    words = comparison.verdict_lines(table, k, "Chamfer distance, mm")
     present = {m: REFERENCES[m].description for m in models if m in REFERENCES}
     if words:
-        lines += ["", *words, "", *C.reference_legend(present)]
+        lines += ["", *words, "", *comparison.reference_legend(present)]
     note = ground_truth_note(summary)
     if note:
         lines += ["", *note]
@@ -230,7 +230,7 @@ def figure9(summary: dict, sets: list[str], path: Path) -> Path:
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows), dpi=130)
     FigureCanvasAgg(fig)
     k = kinds(summary)
-    styles = {C.TRIVIAL: "--", C.FLOOR: ":"}  # references drawn thin and dashed (trivial) or dotted (floor), no band
+    styles = {comparison.TRIVIAL: "--", comparison.FLOOR: ":"}  # references drawn thin and dashed (trivial) or dotted (floor), no band
     for i, name in enumerate(sets):
         ax = fig.add_subplot(rows, cols, i + 1)
         for model in _ordered(summary):
@@ -311,7 +311,7 @@ TABLE3_OBJECTS = ("vase", "beaker", "wine_bottle", "martini", "wine", "teapot")
 def table3(objects=TABLE3_OBJECTS, factor: float = 3.0) -> str:
     """Markdown: vertices (mesh nodes) and mesh edges per object, for our models and the baselines'
     oversampled meshes (the paper's Table 3)."""
-    from fluidmanip.geometry.catalog import get_mesh
+    from fluidmanip.geometry.mesh_catalog import get_mesh
     from fluidmanip.geometry.oversample import mesh_edges, oversample
 
     lines = ["| object | ours: nodes | ours: edges | baselines: nodes | baselines: edges |", "|---|---|---|---|---|"]
@@ -330,7 +330,7 @@ def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_
     written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
     # Pictures show the ground truth and the learned models; the references' numbers are in the tables.
     k = kinds(summary)
-    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is C.LEARNED}
+    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is comparison.LEARNED}
     for name in SNAPSHOT_SETS.get(suite, ()):
         if name in sets:
             stem = name.lower().replace('-', '_')

@@ -24,8 +24,8 @@ def measure(model_name: str, particles: int, latent: int, steps: int, device: st
 
     from fluidmanip.graph.build import HISTORY
     from fluidmanip.models.registry import build_model, get_variant
-    from fluidmanip.scenes.catalog import generate_config
-    from fluidmanip.scenes.config import FillConfig, build_scene
+    from fluidmanip.scenes.families import generate_config
+    from fluidmanip.scenes.scene_config import FillConfig, build_scene
     from fluidmanip.simulator import GraphSettings, LearnedSimulator, make_graph
 
     # A finer lattice fits more particles into the same pot; the radii scale with the spacing.

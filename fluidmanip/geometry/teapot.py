@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from fluidmanip.atomic import atomic_file
+from fluidmanip.errors import NoSpaceError
 from fluidmanip.geometry.loading import grid_points, levelset_to_mesh, signed_distance, unsigned_distance
 
 # Bump when the build changes (here or in loading.levelset_to_mesh): it keys the disk cache.
@@ -223,10 +225,8 @@ def teapot(
     m = _build(body_radius, wall, spout_min_half_width, pitch, target_vertices)
     if cache:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, vertices=np.asarray(m.vertices), faces=np.asarray(m.faces))
-            os.replace(tmp, path)
-        except OSError:
+            with atomic_file(path, ".npz") as tmp:  # the suffix stops np.savez from appending one
+                np.savez(tmp, vertices=np.asarray(m.vertices), faces=np.asarray(m.faces))
+        except (OSError, NoSpaceError):
             pass  # an unwritable cache only costs rebuild time
     return m

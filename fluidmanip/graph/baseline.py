@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import torch
 
-from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.oversample import mesh_edges
 from fluidmanip.graph.build import Graph, SceneMeshes
 from fluidmanip.graph.neighbors import radius_pairs
@@ -48,7 +48,7 @@ def build_baseline_graph(positions: torch.Tensor, poses: torch.Tensor, meshes: S
 
     # Control: the first kinematic object's motion, on every node.
     if kin:
-        lin, ang = TP.velocities(poses[:-1, kin[0]], poses[1:, kin[0]])
+        lin, ang = torch_pose.velocities(poses[:-1, kin[0]], poses[1:, kin[0]])
         control = torch.cat([lin, ang], -1).flip(0).reshape(6 * h)
     else:
         control = torch.zeros(6 * h, dtype=dtype, device=device)
@@ -56,12 +56,12 @@ def build_baseline_graph(positions: torch.Tensor, poses: torch.Tensor, meshes: S
     def floor_distance(p: torch.Tensor) -> torch.Tensor:
         if not floors:
             return torch.full((p.shape[0], 1), r_object, dtype=dtype, device=device)
-        d = torch.stack([TP.apply_inverse(poses[-1, k], p)[:, 2] for k in floors], -1).min(-1).values
+        d = torch.stack([torch_pose.apply_inverse(poses[-1, k], p)[:, 2] for k in floors], -1).min(-1).values
         return d.clamp(max=r_object)[:, None]
 
     hist, types, faces, offset = [], [], [], 0
     for k in objs:
-        hist.append(TP.apply(poses[:, k:k + 1], meshes.vertices[k]))  # [H+1, K, 3]
+        hist.append(torch_pose.apply(poses[:, k:k + 1], meshes.vertices[k]))  # [H+1, K, 3]
         t = torch.zeros((meshes.vertices[k].shape[0], 3), dtype=dtype, device=device)
         t[:, 1 if bool(meshes.kinematic[k]) else 2] = 1.0
         types.append(t)

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from fluidmanip.geometry import torch_pose as TP
+from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import BodyMesh, closest_faces
 from fluidmanip.graph.neighbors import radius_pairs, warp_device
 
@@ -204,8 +204,8 @@ def build_graph(
     reach = torch.linalg.norm(vel[-1], dim=-1) if contact_growth else None
 
     pose_now = poses[-1]  # [Q, 7], pose at t+1
-    com_world = TP.apply(pose_now, meshes.com) if q else torch.zeros((0, 3), dtype=dtype, device=device)
-    lin, ang = TP.velocities(poses[:-1], poses[1:])  # [H, Q, 3] each
+    com_world = torch_pose.apply(pose_now, meshes.com) if q else torch.zeros((0, 3), dtype=dtype, device=device)
+    lin, ang = torch_pose.velocities(poses[:-1], poses[1:])  # [H, Q, 3] each
     kin = _one_hot(meshes.kinematic, dtype)
     if q:
         obj_vel = torch.cat([lin, ang], -1).flip(0).permute(1, 0, 2).reshape(q, 6 * h)
@@ -218,7 +218,7 @@ def build_graph(
     # Invariant features meet the particles (frame t) with the objects at t, so a uniform motion of
     # everything changes no distance; the objects' coming step is in the surface velocity.
     pose_geo = poses[-2] if invariant and poses.shape[0] > 1 else pose_now
-    com_geo = TP.apply(pose_geo, meshes.com) if q else com_world
+    com_geo = torch_pose.apply(pose_geo, meshes.com) if q else com_world
     for k in range(q):
         face, uv, dist = closest_faces(meshes.bodies[k], pose_geo[k], x, r_query)
         found = face >= 0
@@ -227,7 +227,7 @@ def build_graph(
         hit = torch.nonzero(found).squeeze(1)
         if hit.numel() == 0:
             continue
-        tri = TP.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
+        tri = torch_pose.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
         p = x[hit]
         c = closest_on_feature(p, tri, uv[hit])
         gap = torch.linalg.norm(c - p, dim=-1, keepdim=True)
@@ -235,12 +235,12 @@ def build_graph(
         if invariant:
             # The coming displacement (t -> t+1) of the material surface point at c, relative to the
             # particle's last one.
-            c_next = TP.apply(pose_now[k], TP.apply_inverse(pose_geo[k], c))
+            c_next = torch_pose.apply(pose_now[k], torch_pose.apply_inverse(pose_geo[k], c))
             feats.append((c_next - c) - vel[-1, hit])
         elif surface_velocity:
             # The displacement over the last step of the material surface point now at c (exactly the
             # rigid motion v + w x r for small rotations), relative to the particle's own last one.
-            c_prev = TP.apply(poses[-2, k], TP.apply_inverse(pose_now[k], c))
+            c_prev = torch_pose.apply(poses[-2, k], torch_pose.apply_inverse(pose_now[k], c))
             feats.append((c - c_prev) - vel[-1, hit])
         if signed_walls:
             # The query's sign (inside / outside) is a discrete choice; the magnitude keeps its gradients.
@@ -257,7 +257,7 @@ def build_graph(
 
     empty_idx = torch.zeros(0, dtype=torch.int64, device=device)
     if mesh_nodes and q:
-        mesh_hist = torch.cat([TP.apply(poses[:, k:k + 1], meshes.vertices[k]) for k in range(q)], 1)  # [H+1, M, 3]
+        mesh_hist = torch.cat([torch_pose.apply(poses[:, k:k + 1], meshes.vertices[k]) for k in range(q)], 1)  # [H+1, M, 3]
         mvel = mesh_hist[1:] - mesh_hist[:-1]
         owner = torch.cat([torch.full((len(v),), k, dtype=torch.int64, device=device) for k, v in enumerate(meshes.vertices)])
         mesh_feat = torch.cat([mvel.flip(0).permute(1, 0, 2).reshape(-1, 3 * h), kin[owner]], -1)

@@ -15,9 +15,9 @@ import math
 import numpy as np
 import warp as wp
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.geometry.query import BodyMesh, pose_to_transform
-from fluidmanip.groundtruth import kernels as K
+from fluidmanip.groundtruth import kernels
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.scenes.scene import Scene
 from fluidmanip.state import State, simulate_frames
@@ -93,7 +93,7 @@ class PBFSolver:
         p = self.params
         self.rho0, d0 = lattice_constants(p)
         h = p.h
-        k = K.Kernel()
+        k = kernels.Kernel()
         k.h = h
         k.h2 = h * h
         k.poly6 = 315.0 / (64.0 * math.pi * h**9)
@@ -201,10 +201,10 @@ class PBFSolver:
         sub = p.substeps
         h_sub = dt / sub
         k.xsph = p.xsph * h_sub / XSPH_REFERENCE_SUBSTEP
-        friction = K.Friction()
+        friction = kernels.Friction()
         friction.band, friction.keep, friction.mu = p.band, p.drag_keep(h_sub), p.coulomb
         friction.film_mu, friction.film_n = p.film_coulomb, p.film_neighbours
-        clamp_only = K.Friction()  # the last plane pass: back above the plane, no friction
+        clamp_only = kernels.Friction()  # the last plane pass: back above the plane, no friction
         clamp_only.band, clamp_only.keep, clamp_only.mu, clamp_only.film_mu, clamp_only.film_n = p.rest_separation, 1.0, 0.0, 0.0, 0
         self.clamped.zero_()
         g = wp.vec3(*p.gravity)
@@ -213,19 +213,19 @@ class PBFSolver:
         nb = q if p.boundary_density else 0
         kmax = p.max_neighbors
         fracs = np.arange(sub + 1) / sub
-        poses = P.interpolate(state.poses[None], target[None], fracs[:, None])  # [sub+1, Q, 7]
+        poses = pose_math.interpolate(state.poses[None], target[None], fracs[:, None])  # [sub+1, Q, 7]
         xfs = [[pose_to_transform(poses[t, b]) for b in range(q)] for t in range(sub + 1)]
         for s in range(sub):
-            wp.launch(K.predict, n, inputs=[self.x, self.v, self.xp, g, h_sub, p.max_speed, self.clamped], device=dev)
+            wp.launch(kernels.predict, n, inputs=[self.x, self.v, self.xp, g, h_sub, p.max_speed, self.clamped], device=dev)
             self._neighbours_and_walls(self.xp, xfs[s + 1], nb)
             for _ in range(p.iterations):
                 wp.launch(
-                    K.compute_lambda, n,
+                    kernels.compute_lambda, n,
                     inputs=[self.xp, self.nbrs, self.counts, kmax, k, nb, n, self.wall_n, self.wall_off, self.wall_table],
                     outputs=[self.lam, self.density], device=dev,
                 )
                 wp.launch(
-                    K.apply_delta, n,
+                    kernels.apply_delta, n,
                     inputs=[self.xp, self.nbrs, self.counts, kmax, k, self.lam, nb, n, self.wall_n, self.wall_off, self.wall_table],
                     outputs=[self.xp2], device=dev,
                 )
@@ -234,19 +234,19 @@ class PBFSolver:
             # on it, and again last, in case a mesh pushed a particle down.
             planes = [b for b in range(q) if self.plane[b]]
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, friction, self.counts], device=dev)
+                wp.launch(kernels.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, friction, self.counts], device=dev)
             for b in range(q):
                 if not self.plane[b]:
                     wp.launch(
-                        K.collide_mesh, n,
+                        kernels.collide_mesh, n,
                         inputs=[self.bodies[b].id, xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, p.h, friction, self.counts, int(p.ccd)],
                         device=dev,
                     )
             for b in planes:
-                wp.launch(K.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, clamp_only, self.counts], device=dev)
-            wp.launch(K.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub], device=dev)
+                wp.launch(kernels.collide_plane, n, inputs=[xfs[s][b], xfs[s + 1][b], self.x, self.xp, rs, clamp_only, self.counts], device=dev)
+            wp.launch(kernels.update_velocity, n, inputs=[self.x, self.xp, self.v, 1.0 / h_sub], device=dev)
             if p.xsph > 0.0:
-                wp.launch(K.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)
+                wp.launch(kernels.xsph_viscosity, n, inputs=[self.x, self.v, self.nbrs, self.counts, kmax, k], outputs=[self.v2], device=dev)
                 self.v, self.v2 = self.v2, self.v
         self.last_clamped = int(self.clamped.numpy()[0])
         self.clamped_total += self.last_clamped
@@ -263,13 +263,13 @@ class PBFSolver:
         """Neighbour lists of ``x`` and, for ``nb`` bodies, every particle's nearest wall plane at poses ``xfs``."""
         p, dev, n = self.params, self.device, self._n
         self.grid.build(x, p.h)
-        wp.launch(K.build_neighbors, n, inputs=[self.grid.id, x, p.h, p.max_neighbors], outputs=[self.nbrs, self.counts], device=dev)
+        wp.launch(kernels.build_neighbors, n, inputs=[self.grid.id, x, p.h, p.max_neighbors], outputs=[self.nbrs, self.counts], device=dev)
         for b in range(nb):
             if self.plane[b]:
-                wp.launch(K.wall_planes_plane, n, inputs=[xfs[b], b, n, self.wall_n, self.wall_off], device=dev)
+                wp.launch(kernels.wall_planes_plane, n, inputs=[xfs[b], b, n, self.wall_n, self.wall_off], device=dev)
             else:
                 wp.launch(
-                    K.wall_planes_mesh, n,
+                    kernels.wall_planes_mesh, n,
                     inputs=[self.bodies[b].id, xfs[b], x, self.kernel.wall_dmax, b, n, self.wall_n, self.wall_off],
                     device=dev,
                 )
@@ -285,7 +285,7 @@ class PBFSolver:
         x = wp.array(np.ascontiguousarray(state.positions, dtype=np.float32), dtype=wp.vec3, device=dev)
         self._neighbours_and_walls(x, [pose_to_transform(q) for q in state.poses], nb)
         wp.launch(
-            K.compute_lambda, n,
+            kernels.compute_lambda, n,
             inputs=[x, self.nbrs, self.counts, p.max_neighbors, self.kernel, nb, n, self.wall_n, self.wall_off, self.wall_table],
             outputs=[self.lam, self.density], device=dev,
         )

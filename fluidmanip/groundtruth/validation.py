@@ -27,7 +27,7 @@ from dataclasses import replace
 import numpy as np
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import PBFSolver, simulate
 from fluidmanip.scenes.seeding import lattice
@@ -75,10 +75,10 @@ def open_box(inner: tuple[float, float, float], wall: float, hole: float = 0.0, 
 def incline(params: PBFParams, angle_deg: float = 30.0, seconds: float = 1.0) -> dict:
     """Speed of one particle sliding from rest down a plane inclined by ``angle_deg``, after ``seconds``."""
     a = math.radians(angle_deg)
-    pose = P.make_pose([0, 0, 0], P.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.array(a)))
+    pose = pose_math.make_pose([0, 0, 0], pose_math.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.array(a)))
     floor = trimesh.creation.box([1.0, 1.0, 0.02])
     frames = int(round(seconds * 60)) + 1
-    start = P.apply(pose, np.array([[0.0, 0.0, params.rest_separation]]))
+    start = pose_math.apply(pose, np.array([[0.0, 0.0, params.rest_separation]]))
     scene = Scene("incline", (_body("incline", floor, plane=True),), _still(frames, 1, [pose]),
                   start.astype(np.float32), settle_frames=0)
     traj = simulate(scene, params)
@@ -144,7 +144,7 @@ def orifice(params: PBFParams, hole: int = 6, tank: int = 24, depth: int = 14, w
     pts = lattice([0, 0, 0], [L, L, depth * s], s)
     pts = pts[np.all(pts[:, :2] < L - 1e-9, axis=1) & (pts[:, 2] < depth * s - 1e-9)] + rs
     below = 0.5  # the floor lies far below, so the jet falls freely through the window
-    poses = _still(int(window[1] * 60) + 2, 2, [P.make_pose([0, 0, 0]), P.make_pose([0, 0, -below])])
+    poses = _still(int(window[1] * 60) + 2, 2, [pose_math.make_pose([0, 0, 0]), pose_math.make_pose([0, 0, -below])])
     scene = Scene("orifice", (_body("tank", box), _body("floor", floor, plane=True)), poses, pts.astype(np.float32), settle_frames=0)
     run = params.for_particle_count(len(pts))
     traj = simulate(scene, run)
@@ -209,8 +209,8 @@ def episode_start(params: PBFParams, family: str = "rotation", episodes: tuple[i
                   seed: int = 7) -> list[dict]:
     """A catalog episode's frame 0 held at its initial poses for ``frames`` frames: how far the liquid
     sinks (mm, mean height) and the jitter of the first 10 frames against that of the last 20."""
-    from fluidmanip.scenes.catalog import generate_config
-    from fluidmanip.scenes.config import build_scene
+    from fluidmanip.scenes.families import generate_config
+    from fluidmanip.scenes.scene_config import build_scene
 
     rows = []
     for episode in episodes:

@@ -29,11 +29,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fluidmanip.atomic import atomic_file
-from fluidmanip.config import dump_yaml
-from fluidmanip.data import episodes as E
+from fluidmanip.typed_config import dump_yaml
+from fluidmanip.data import episodes
 from fluidmanip.errors import ConfigError, DataError
 from fluidmanip.interop.readers import list_frames, read_frame
-from fluidmanip.scenes.config import SceneConfig, initial_pose, load_scene_config, resolve_mesh
+from fluidmanip.scenes.scene_config import SceneConfig, initial_pose, load_scene_config, resolve_mesh
 from fluidmanip.scenes.motions import make_motion
 
 UP_AXES = ("z", "y")
@@ -94,8 +94,8 @@ def scene_objects(cfg: SceneConfig, frames: int, dt: float):
         if o.motion is not None and not o.kinematic:
             raise ConfigError(f"object {o.name!r} has a motion but is not kinematic; set kinematic: true")
         mesh = resolve_mesh(o.mesh, o.scale, o.thin_shell)
-        key = E.mesh_key(o.mesh)
-        objects.append(E.ObjectInfo(o.name, key, o.kinematic, o.plane))
+        key = episodes.mesh_key(o.mesh)
+        objects.append(episodes.ObjectInfo(o.name, key, o.kinematic, o.plane))
         meshes[key] = (np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int32))
         trajectories.append(make_motion(o.motion or {"type": "static"}, initial_pose(o), frames, dt))
     return objects, meshes, np.stack(trajectories, axis=1)
@@ -134,12 +134,12 @@ def import_episodes(sources: list[str | Path], scene: str | Path, out: str | Pat
     }
     summary = {"out": str(out), "episodes": [], "dt": dt, "spacing": spacing}
     with atomic_file(out, ".h5") as tmp, h5py.File(tmp, "w") as f:
-        E.write_root(f, meta)
+        episodes.write_root(f, meta)
         for index, (src, (positions, files)) in enumerate(zip(sources, trajectories)):
             t = len(positions)
             objects, meshes, poses = scene_objects(cfg, t, dt)
             ep_cfg = dataclasses.replace(cfg, frames=t, dt=dt, info={**cfg.info, "imported_from": str(src)})
-            E.write_episode(f, index, positions, poses, objects, meshes,
+            episodes.write_episode(f, index, positions, poses, objects, meshes,
                             {"seed": 0, "config": dump_yaml(ep_cfg), "scene": cfg.name, "source": str(src),
                              "source_files": json.dumps([files[0].name, files[-1].name])})
             summary["episodes"].append({"source": str(src), "frames": t, "particles": int(positions.shape[1])})

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from fluidmanip.errors import ConfigError
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 
 MOTIONS: dict[str, Callable[..., np.ndarray]] = {}
 
@@ -68,11 +68,11 @@ def integrate_velocities(pose0: np.ndarray, v: np.ndarray, w: np.ndarray, dt: fl
     pivot = np.asarray(pivot, dtype=np.float64)
     for t in range(1, frames):
         prev = out[t - 1]
-        c = P.apply(prev, pivot)
-        dq = P.quat_from_rotvec(w[t] * dt)
-        q = P.quat_normalize(P.quat_mul(dq, prev[3:]))
+        c = pose.apply(prev, pivot)
+        dq = pose.quat_from_rotvec(w[t] * dt)
+        q = pose.quat_normalize(pose.quat_mul(dq, prev[3:]))
         c_new = c + v[t] * dt
-        out[t, :3] = c_new - P.quat_rotate(q, pivot)
+        out[t, :3] = c_new - pose.quat_rotate(q, pivot)
         out[t, 3:] = q
     return out
 
@@ -100,12 +100,12 @@ def keyframes(pose0, frames, dt, keys: list, pivot=(0.0, 0.0, 0.0)):
     every other motion), and a family's scripted motion fits any requested length.
     """
     pivot = np.asarray(pivot, dtype=np.float64)
-    knots = [(0, P.apply(pose0, pivot), pose0[3:])]
+    knots = [(0, pose.apply(pose0, pivot), pose0[3:])]
     for key in keys:
         f, pos, rot = key
         if int(f) <= knots[-1][0]:
             raise ValueError(f"key frames must be positive and increase, got {f} after {knots[-1][0]}")
-        knots.append((int(f), np.asarray(pos, dtype=np.float64), P.quat_from_rotvec(np.asarray(rot, dtype=np.float64))))
+        knots.append((int(f), np.asarray(pos, dtype=np.float64), pose.quat_from_rotvec(np.asarray(rot, dtype=np.float64))))
     out = np.empty((frames, 7))
     for t in range(frames):
         k = max(i for i, kn in enumerate(knots) if kn[0] <= t)
@@ -115,9 +115,9 @@ def keyframes(pose0, frames, dt, keys: list, pivot=(0.0, 0.0, 0.0)):
             (f0, c0, q0), (f1, c1, q1) = knots[k], knots[k + 1]
             s = min_jerk(np.asarray((t - f0) / (f1 - f0)))
             c = c0 + (c1 - c0) * s
-            q = P.slerp(q0, q1, s)
+            q = pose.slerp(q0, q1, s)
         out[t, 3:] = q
-        out[t, :3] = c - P.quat_rotate(q, pivot)
+        out[t, :3] = c - pose.quat_rotate(q, pivot)
     return out
 
 
@@ -143,7 +143,7 @@ def circle(pose0, frames, dt, center=(0.0, 0.0), radius=0.03, speed=2.0, ramp=30
 @register_motion("spin")
 def spin(pose0, frames, dt, axis=(0.0, 0.0, 1.0), speed=3.0, ramp=60, pivot=(0.0, 0.0, 0.0)):
     """Spin about the body-frame ``axis`` through body point ``pivot`` at ``speed`` rad/s, ramped up over ``ramp`` frames."""
-    axis_w = P.quat_rotate(pose0[3:], np.asarray(axis, dtype=np.float64))
+    axis_w = pose.quat_rotate(pose0[3:], np.asarray(axis, dtype=np.float64))
     axis_w /= np.linalg.norm(axis_w)
     t = np.arange(frames)
     rate = speed * min_jerk(np.asarray(t / max(ramp, 1)))
@@ -218,5 +218,5 @@ def trajectory(pose0, frames, dt, poses: list):
         raise ValueError("poses must be a list of [px, py, pz, qx, qy, qz, qw]")
     out = np.repeat(arr[-1:], frames, axis=0)
     out[:min(frames, len(arr))] = arr[:frames]
-    out[:, 3:] = P.quat_normalize(out[:, 3:])
+    out[:, 3:] = pose.quat_normalize(out[:, 3:])
     return out

@@ -2,7 +2,7 @@
 
 A :class:`Scene` is what both simulators consume (``init(scene) -> State``); the poses of
 every object for every frame are its controls. Scenes are produced by the generators in
-:mod:`fluidmanip.scenes.catalog` from data (YAML / dataclass configs).
+:mod:`fluidmanip.scenes.families` from data (YAML / dataclass configs).
 """
 
 from __future__ import annotations

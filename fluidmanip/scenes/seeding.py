@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from fluidmanip.errors import ConfigError
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.geometry.query import BodyMesh, closest_signed, pose_to_transform, to_body
 
 # Directions (world) that must all hit a container for a point to count as inside it: the four
@@ -96,7 +96,7 @@ def seed_liquid(
         body = bodies[container]
         if body is None:
             raise ConfigError("a floor plane cannot be filled with liquid; name a container object")
-        world = P.apply(poses[container], body.vertices)
+        world = pose_math.apply(poses[container], body.vertices)
         lo, hi = world.min(0), world.max(0)
     else:
         if box is None:
@@ -106,7 +106,7 @@ def seed_liquid(
     keep = np.ones(len(pts), dtype=bool)
     for k, body in enumerate(bodies):
         if body is None:
-            keep &= P.apply_inverse(poses[k], pts)[:, 2] > clearance
+            keep &= pose_math.apply_inverse(poses[k], pts)[:, 2] > clearance
             continue
         clear, enclosed = classify_points(body, poses[k], pts, clearance)
         keep &= clear

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
-from fluidmanip.config import dump_yaml, to_dict
+from fluidmanip.typed_config import dump_yaml, to_dict
 from fluidmanip.data.statistics import fit_normalizers
 from fluidmanip.data.windows import EpisodeSet, noisy_inputs
 from fluidmanip.errors import ConfigError
@@ -24,10 +24,10 @@ from fluidmanip.evaluation.metrics import chamfer_curve
 from fluidmanip.graph.build import batch_graphs
 from fluidmanip.models.registry import build_model, get_variant
 from fluidmanip.simulator import GraphSettings, LearnedSimulator, gravity_tensor, make_graph, prepare_meshes
-from fluidmanip import checkpoint as C
+from fluidmanip import checkpoint
 from fluidmanip.atomic import remove_stale_temporaries
 from fluidmanip.files import write_text
-from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train_config import TrainConfig
 
 
 def learning_rate(cfg: TrainConfig, step: int) -> float:
@@ -231,7 +231,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
                           f"{episodes.spacing} m; validate on data of the training spacing")
     settings = settings_for(cfg, episodes.spacing, episodes.gravity_frame)
     model_args = model_args_for(cfg, settings)
-    ckpt = C.load(ckpt_path) if resume else None
+    ckpt = checkpoint.load(ckpt_path) if resume else None
     if ckpt is not None:
         _check_resumable(ckpt_path, ckpt, cfg, model_args, asdict(settings), world)
     if rank == 0:
@@ -285,7 +285,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         else:
             states = [mine]
         if rank == 0:
-            C.save(ckpt_path, model=model.state_dict(), optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
+            checkpoint.save(ckpt_path, model=model.state_dict(), optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
                    variant=cfg.model, model_args=model_args, graph=asdict(settings), rng=states,
                    spacing=episodes.spacing)
 

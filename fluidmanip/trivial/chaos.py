@@ -29,22 +29,22 @@ import numpy as np
 import yaml
 
 from fluidmanip.atomic import atomic_file
-from fluidmanip.config import from_dict
-from fluidmanip.data import episodes as E
+from fluidmanip.typed_config import from_dict
+from fluidmanip.data import episodes as episode_format
 from fluidmanip.data.generate import episode_params
 from fluidmanip.evaluation.metrics import chamfer_curve
 from fluidmanip.graph.build import HISTORY
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import simulate
 from fluidmanip.rollout import ROLLOUT_FORMAT, PredictorKind
-from fluidmanip.scenes.config import SceneConfig
+from fluidmanip.scenes.scene_config import SceneConfig
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
 
 NOISE = 0.01  # perturbation of frame 0, standard deviation per coordinate as a fraction of the particle spacing
 NAME = "chaos_floor"
 
 
-def episode_scene(ep: E.Episode, dt: float, start: np.ndarray, frames: int) -> Scene:
+def episode_scene(ep: episode_format.Episode, dt: float, start: np.ndarray, frames: int) -> Scene:
     """The recorded episode ``ep`` as a scene starting from particles ``start`` ``[N, 3]`` at rest (no settling),
     with its recorded poses (first ``frames``) and meshes."""
     objects = tuple(SceneObject(o.name, o.mesh, *ep.meshes[o.mesh], ObjectType.KINEMATIC if o.kinematic else ObjectType.STATIONARY,
@@ -59,14 +59,14 @@ def perturbed_start(x0: np.ndarray, spacing: float, noise: float, seed: int, epi
     return (np.asarray(x0, np.float64) + rng.normal(0.0, noise * spacing, np.shape(x0))).astype(np.float32)
 
 
-def solver_params(meta: dict, ep: E.Episode) -> PBFParams:
+def solver_params(meta: dict, ep: episode_format.Episode) -> PBFParams:
     """The settings the episode was generated with: the file's solver, its particle count, its scene's overrides."""
     params = from_dict(PBFParams, meta["solver"])
     cfg = from_dict(SceneConfig, yaml.safe_load(ep.attrs["config"]))
     return episode_params(params, cfg, ep.positions.shape[1])
 
 
-def rerun_pair(ep: E.Episode, meta: dict, frames: int, noise: float = NOISE, seed: int = 0,
+def rerun_pair(ep: episode_format.Episode, meta: dict, frames: int, noise: float = NOISE, seed: int = 0,
                device: str = "cpu") -> tuple[np.ndarray, np.ndarray]:
     """``(reference, perturbed)`` positions ``[frames, N, 3]`` of episode ``ep`` (see the module doc)."""
     params = solver_params(meta, ep)
@@ -82,9 +82,9 @@ def chaos_file(data: str | Path, out: str | Path, frames: int | None = None, epi
                noise: float = NOISE, seed: int = 0, device: str = "cpu") -> Path:
     """Write the chaos-floor rollout file ``out`` for episodes of ``data`` (indices ``episodes``, the first
     ``frames`` frames), atomically."""
-    with atomic_file(out) as tmp, E.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
+    with atomic_file(out) as tmp, episode_format.EpisodeFile(data) as ef, h5py.File(tmp, "w") as f:
         meta = ef.meta
-        E.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
+        episode_format.write_root(f, {**meta, "gravity": np.asarray(meta["gravity"])})
         f.attrs["format"] = ROLLOUT_FORMAT
         f.attrs["source"] = str(data)
         names = ef.names if episodes is None else [ef.names[i] for i in episodes if i < len(ef.names)]
@@ -92,7 +92,7 @@ def chaos_file(data: str | Path, out: str | Path, frames: int | None = None, epi
             ep = ef.load(name)
             n = min(frames or len(ep.positions), len(ep.positions))
             reference, perturbed = rerun_pair(ep, meta, n, noise, seed, device)
-            E.write_episode(f, int(name), reference, ep.poses[:n], list(ep.objects), ep.meshes,
+            episode_format.write_episode(f, int(name), reference, ep.poses[:n], list(ep.objects), ep.meshes,
                             {k: v for k, v in ep.attrs.items() if k in ("seed", "config", "scene")})
             g = f["episodes"][name]
             g.create_dataset("predicted", data=perturbed, compression="gzip", compression_opts=1, shuffle=True)

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from scipy.spatial import ConvexHull, QhullError
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.groundtruth.settling import settle
 from fluidmanip.integrator import next_position
 from fluidmanip.scenes.scene import Scene
@@ -127,7 +127,7 @@ class Carried(TrivialPredictor):
         for k, eq in enumerate(self.hulls):
             if eq is None:
                 continue
-            local = P.apply_inverse(pose[k], x)
+            local = pose_math.apply_inverse(pose[k], x)
             inside = np.all(local @ eq[:, :3].T + eq[:, 3] <= _HULL_TOLERANCE, axis=1)
             owner[(owner < 0) & inside] = k
         return owner
@@ -137,13 +137,13 @@ class Carried(TrivialPredictor):
         self.owner = self.containers(x, pose)
         self.local = np.zeros_like(x)
         for k in np.unique(self.owner[self.owner >= 0]):
-            self.local[self.owner == k] = P.apply_inverse(pose[k], x[self.owner == k])
+            self.local[self.owner == k] = pose_math.apply_inverse(pose[k], x[self.owner == k])
 
     def advance(self, x_prev, x, controls):
         out = x.numpy().copy()
         for k in np.unique(self.owner[self.owner >= 0]):
             sel = self.owner == k
-            out[sel] = P.apply(controls[k], self.local[sel])
+            out[sel] = pose_math.apply(controls[k], self.local[sel])
         return torch.as_tensor(out, dtype=self.dtype), x
 
 
@@ -164,11 +164,11 @@ class Ballistic(TrivialPredictor):
         for k, plane in enumerate(self.planes):
             if not plane:
                 continue
-            local = P.apply_inverse(controls[k], x_next.numpy().astype(np.float64))
+            local = pose_math.apply_inverse(controls[k], x_next.numpy().astype(np.float64))
             below = local[:, 2] < self.clearance
             if below.any():
                 local[below, 2] = self.clearance
-                x_next = torch.where(torch.as_tensor(below)[:, None], torch.as_tensor(P.apply(controls[k], local), dtype=self.dtype),
+                x_next = torch.where(torch.as_tensor(below)[:, None], torch.as_tensor(pose_math.apply(controls[k], local), dtype=self.dtype),
                                      x_next)
                 stopped |= torch.as_tensor(below)
         return x_next, torch.where(stopped[:, None], x_next, x)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from fluidmanip.config import from_dict
+from fluidmanip.typed_config import from_dict
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.errors import ConfigError
 from fluidmanip.groundtruth.params import PBFParams

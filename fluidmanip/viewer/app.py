@@ -32,7 +32,7 @@ import viser.uplot
 
 from fluidmanip.data.trajectories import EpisodeView, TrajectoryFile
 from fluidmanip.errors import DataError
-from fluidmanip.viewer import colors as C
+from fluidmanip.viewer import colors
 from fluidmanip.viewer.chamfer import ChamferCurve
 from fluidmanip.viewer.layout import camera_for, episode_extent, side_offset
 from fluidmanip.viewer.sides import Side
@@ -148,17 +148,17 @@ class ViewerApp:
                 raise DataError(f"--frame {frame} is out of range: episode {name} has {self.frames} frames")
             first = self.truth[frame]  # for the scene's extent
             sample = np.unique(np.linspace(0, self.frames - 1, min(8, self.frames)).astype(int))
-            self.vmax = C.default_vmax([self.truth.speed(int(t), self.dt) for t in sample])
+            self.vmax = colors.default_vmax([self.truth.speed(int(t), self.dt) for t in sample])
             self.vmax_input.value = round(self.vmax, 3)
             self.extent = episode_extent(ep, first)
             self.offset = side_offset(self.extent)
             size = self.point_size.value * self.truth_file.spacing
             self.sides["truth"] = Side(self.server, "truth", "ground truth", ep, self.extent, size, first,
-                                       self._colors(self.truth, frame, C.TRUTH_RGB))
+                                       self._colors(self.truth, frame, colors.TRUTH_RGB))
             if self.pred is not None:
                 model = str(pred.attrs.get("model", "")) or "model"
                 self.sides["prediction"] = Side(self.server, "prediction", f"prediction ({model})", ep, self.extent,
-                                                size, self.pred[frame], self._colors(self.pred, frame, C.PREDICTION_RGB),
+                                                size, self.pred[frame], self._colors(self.pred, frame, colors.PREDICTION_RGB),
                                                 offset=self.offset)
             self._apply_layout(move_camera=True)
             self.slider.max = self.frames - 1
@@ -182,7 +182,7 @@ class ViewerApp:
         """``[N, 3]`` speed colours, or in source colouring the side's one colour ``[3]``."""
         if self._by_source():
             return np.asarray(rgb, np.uint8)
-        return C.speed_colors(reader.speed(t, self.dt), self.vmax)
+        return colors.speed_colors(reader.speed(t, self.dt), self.vmax)
 
     def show(self, t: int, force: bool = False) -> None:
         """Send frame ``t`` (clipped to the episode) to every browser."""
@@ -192,9 +192,9 @@ class ViewerApp:
                 return  # nothing drawn yet (an episode is loading), or already shown
             self.frame = t
             with self.server.atomic():
-                self.sides["truth"].update(t, self.truth[t], self._colors(self.truth, t, C.TRUTH_RGB))
+                self.sides["truth"].update(t, self.truth[t], self._colors(self.truth, t, colors.TRUTH_RGB))
                 if "prediction" in self.sides:
-                    self.sides["prediction"].update(t, self.pred[t], self._colors(self.pred, t, C.PREDICTION_RGB))
+                    self.sides["prediction"].update(t, self.pred[t], self._colors(self.pred, t, colors.PREDICTION_RGB))
             # Text and plot are extra messages per frame: during playback they follow at a slower pace.
             now = time.perf_counter()
             if not self.playing or now - self._text_sent >= _TEXT_UPDATE_S:
@@ -204,7 +204,7 @@ class ViewerApp:
 
     def redraw(self) -> None:
         with self._lock:
-            self.legend.content = (C.colorbar_html(self.vmax) if self.coloring.value == "speed" or not self.has_prediction
+            self.legend.content = (colors.colorbar_html(self.vmax) if self.coloring.value == "speed" or not self.has_prediction
                                    else "<small>ground truth: blue · prediction: orange</small>")
             self.show(self.frame, force=True)
 

@@ -1,23 +1,22 @@
 """Image, video and plot writers: snapshot grids, side-by-side videos and line plots.
 
-All writers create parent directories and write atomically: a temporary file in the destination
-directory that replaces the destination with :func:`os.replace` only once it is complete.
+All writers create parent directories and write atomically (:func:`fluidmanip.atomic.atomic_file`): a
+temporary file in the destination directory replaces the destination only once it is complete.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import queue
-import tempfile
 import threading
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fluidmanip.atomic import atomic_file
 from fluidmanip.errors import ConfigError, DataError
 from fluidmanip.viz.camera import Camera, visible_half_sizes, fit_camera
 from fluidmanip.viz.objects import RenderObject
@@ -28,23 +27,6 @@ __all__ = ["render_snapshots", "render_video", "plot_curves"]
 _BACKGROUND = (1.0, 1.0, 1.0)
 
 Panels = Sequence[tuple[str, np.ndarray]]
-
-
-@contextlib.contextmanager
-def _atomic_path(path: str | os.PathLike, suffix: str) -> Iterator[str]:
-    """Yield a temporary path next to ``path``; on success it replaces ``path``, on failure it is removed."""
-    path = os.fspath(path)
-    parent = os.path.dirname(os.path.abspath(path))
-    os.makedirs(parent, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix="." + os.path.basename(path) + ".", suffix=".tmp" + suffix)
-    os.close(fd)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
 
 
 def _check_panels(panels: Panels, objects: Sequence[RenderObject]) -> tuple[list[tuple[str, np.ndarray]], int]:
@@ -150,7 +132,7 @@ def render_snapshots(
             if c == 0:
                 ax.text(0.02, 1.0 - 0.5 * HEADER_FRAC, label, transform=ax.transAxes, ha="left", va="center",
                         fontsize=11, fontweight="bold", color=(0.1, 0.1, 0.1))
-    with _atomic_path(path_png, ".png") as tmp:
+    with atomic_file(path_png, ".png") as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, facecolor=_BACKGROUND)
     return os.fspath(path_png)
 
@@ -222,9 +204,9 @@ def render_video(
     fig, canvas = _new_figure(width, height, dpi)
     axes = [fig.add_axes((i / n, 0.0, 1.0 / n, 1.0)) for i in range(n)]
     frame_ids = list(range(0, num_frames, int(stride)))
-    with _atomic_path(path_mp4, ".mp4") as tmp:
+    with atomic_file(path_mp4, ".mp4") as tmp:
         writer = imageio.get_writer(
-            tmp, format="FFMPEG", mode="I", fps=float(fps), codec="libx264", pixelformat="yuv420p",
+            os.fspath(tmp), format="FFMPEG", mode="I", fps=float(fps), codec="libx264", pixelformat="yuv420p",
             quality=None, macro_block_size=2, ffmpeg_log_level="error",
             output_params=["-crf", str(int(crf)), "-preset", str(preset), "-movflags", "+faststart"],
         )
@@ -357,6 +339,6 @@ def plot_curves(
     ax.grid(True, alpha=0.3)
     ax.legend(frameon=False)
     fig.tight_layout()
-    with _atomic_path(path_png, ".png") as tmp:
+    with atomic_file(path_png, ".png") as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
     return os.fspath(path_png)

@@ -41,7 +41,7 @@ def test_pour_scene_can_reach_the_highest_target():
     from fluidmanip.control.cup import cavity_volume
     from fluidmanip.control.pour import pour_scene
     from fluidmanip.geometry.query import BodyMesh
-    from fluidmanip.scenes.config import build_scene
+    from fluidmanip.scenes.scene_config import build_scene
 
     cfg, _ = pour_scene(0, 8)
     sc = build_scene(cfg, 0.006, 0.003)

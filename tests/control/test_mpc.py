@@ -71,7 +71,7 @@ def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
     import subprocess
     import sys
 
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train_config import TrainConfig
     from fluidmanip.training.train import train
 
     ck = train(TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,

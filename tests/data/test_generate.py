@@ -14,7 +14,7 @@ from fluidmanip.data import generate as G
 from fluidmanip.errors import DataError
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import simulate
-from fluidmanip.scenes.config import build_scene, load_scene_config
+from fluidmanip.scenes.scene_config import build_scene, load_scene_config
 
 
 @pytest.fixture(scope="module")
@@ -82,13 +82,13 @@ def test_scene_solver_settings_reach_the_solver(tmp_path, scene_file, field, val
 def test_episodes_of_a_changed_family_are_not_resumed(tmp_path, monkeypatch):
     import dataclasses
 
-    from fluidmanip.scenes import catalog
+    from fluidmanip.scenes import families
 
     out = tmp_path / "t.h5"
     G.generate("translation", 1, 0, out, frames=2, progress=False)
     assert G.generate("translation", 1, 0, out, frames=2, progress=False)["simulated"] == 0
-    original = catalog.generate_config
-    monkeypatch.setattr(catalog, "generate_config", lambda *a, **k: dataclasses.replace(original(*a, **k), viscosity=0.3))
+    original = families.generate_config
+    monkeypatch.setattr(families, "generate_config", lambda *a, **k: dataclasses.replace(original(*a, **k), viscosity=0.3))
     with pytest.raises(DataError, match="another version of scene 'translation'"):
         G.generate("translation", 2, 0, out, frames=2, progress=False)
 

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from fluidmanip import cli
-from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import train
 
 

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from fluidmanip.evaluation.suite import table1
-from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import train
 
 

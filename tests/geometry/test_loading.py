@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from fluidmanip.errors import MeshError
-from fluidmanip.geometry.catalog import get_mesh
+from fluidmanip.geometry.mesh_catalog import get_mesh
 from fluidmanip.geometry.loading import load_mesh, ray_distance, signed_distance, thicken, validate_solid
 
 

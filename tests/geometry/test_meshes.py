@@ -11,7 +11,7 @@ from scipy import ndimage
 
 from fluidmanip.errors import MeshError
 from fluidmanip.geometry import meshes
-from fluidmanip.geometry.catalog import CATALOG, MeshEntry, MeshRole, get_mesh, list_meshes
+from fluidmanip.geometry.mesh_catalog import CATALOG, MeshEntry, MeshRole, get_mesh, list_meshes
 from fluidmanip.geometry.loading import grid_points, ray_distance, signed_distance
 
 NAMES = ["vase", "beaker", "wine_bottle", "martini", "wine", "floor", "pot", "stick", "ladle", "drum", "teapot"]

@@ -11,7 +11,7 @@ from fluidmanip.data import generate as G
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.evaluation.metrics import inside_solids
 from fluidmanip.geometry.query import BodyMesh
-from fluidmanip.scenes.catalog import FAMILIES
+from fluidmanip.scenes.families import FAMILIES
 
 FRAMES = 40
 

@@ -11,7 +11,7 @@ from plyfile import PlyData, PlyElement
 from fluidmanip.data.episodes import EpisodeFile, validate
 from fluidmanip.errors import FluidmanipError
 from fluidmanip.interop.importer import import_episodes
-from fluidmanip.scenes.config import initial_pose, load_scene_config
+from fluidmanip.scenes.scene_config import initial_pose, load_scene_config
 from fluidmanip.scenes.motions import make_motion
 
 DT = 0.02

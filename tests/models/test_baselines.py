@@ -10,13 +10,13 @@ from fluidmanip.geometry.oversample import mesh_edges, oversample
 from fluidmanip.graph.baseline import build_baseline_graph
 from fluidmanip.graph.build import SceneMeshes
 from fluidmanip import checkpoint as C
-from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import train
 
 
 @pytest.mark.slow
 def test_oversampling_keeps_the_surface():
-    from fluidmanip.geometry.catalog import get_mesh
+    from fluidmanip.geometry.mesh_catalog import get_mesh
 
     m = get_mesh("beaker")
     v, f = oversample(m.vertices, m.faces, 3.0)

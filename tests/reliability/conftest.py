@@ -24,7 +24,7 @@ def tiny(tmp_path_factory):
     """A folder with a 2-episode, 12-frame, 60-particle episode file (``tiny.h5``), its scene (``tiny.yaml``
     with ``box.stl`` and ``slab.obj``) and a 2-step checkpoint trained on it (``run/checkpoint.pt``)."""
     from fluidmanip.data.generate import generate
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train_config import TrainConfig
     from fluidmanip.training.train import train
     from learned_fixtures import write_tiny_scene
 

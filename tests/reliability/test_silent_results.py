@@ -217,8 +217,8 @@ def test_train_resume_with_nothing_to_resume(work, cli):
 
 
 def test_yaml_exponent_without_a_dot_is_a_number(work):
-    from fluidmanip.config import load_yaml
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.typed_config import load_yaml
+    from fluidmanip.training.train_config import TrainConfig
 
     (work / "t.yaml").write_text("train: [a.h5]\nlr_init: 5e-4\nlr_final: 1E-6\n")
     cfg = load_yaml(TrainConfig, work / "t.yaml")

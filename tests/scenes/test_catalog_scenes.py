@@ -7,8 +7,8 @@ from fluidmanip.evaluation.metrics import leak_fraction
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import simulate
-from fluidmanip.scenes.catalog import FAMILIES, generate_config
-from fluidmanip.scenes.config import build_scene
+from fluidmanip.scenes.families import FAMILIES, generate_config
+from fluidmanip.scenes.scene_config import build_scene
 
 
 @pytest.mark.parametrize("name", sorted(FAMILIES))
@@ -46,7 +46,7 @@ def test_full_pour_has_no_leaks_and_conserves_particles():
 
 
 def test_two_jugs_split_into_solo_scenes():
-    from fluidmanip.scenes.config import solo_configs
+    from fluidmanip.scenes.scene_config import solo_configs
 
     cfg = generate_config("two_jugs", 0, 0)
     both = build_scene(cfg, 0.006, 0.003)
@@ -61,7 +61,7 @@ def test_two_jugs_split_into_solo_scenes():
 def test_family_motion_fits_a_shorter_episode(name):
     """`generate --frames 200` works for every family: the motion is cut, so its frames are the long episode's first
     (random jerks aside, which are drawn within the episode's length)."""
-    from fluidmanip.scenes.config import initial_pose
+    from fluidmanip.scenes.scene_config import initial_pose
     from fluidmanip.scenes.motions import make_motion
 
     compared = 0

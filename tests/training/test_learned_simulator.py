@@ -15,7 +15,7 @@ from fluidmanip.models.mlp import Normalizer
 from fluidmanip.rollout import rollout
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
 from fluidmanip import checkpoint as C
-from fluidmanip.training.config import TrainConfig
+from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import learning_rate, train
 from learned_fixtures import small_config
 
@@ -153,14 +153,14 @@ def test_checkpoint_errors(tmp_path):
 def test_ddp_two_cpu_ranks_hold_identical_weights(tiny_dataset, tmp_path):
     cfg = small_config(tiny_dataset, tmp_path / "ddp", steps=4, valid=None, valid_every=0)
     path = tmp_path / "ddp.yaml"
-    from fluidmanip.config import dump_yaml
+    from fluidmanip.typed_config import dump_yaml
 
     path.write_text(dump_yaml(cfg))
     script = tmp_path / "check.py"
     script.write_text(
         "import sys, torch, torch.distributed as dist\n"
-        "from fluidmanip.config import load_yaml\n"
-        "from fluidmanip.training.config import TrainConfig\n"
+        "from fluidmanip.typed_config import load_yaml\n"
+        "from fluidmanip.training.train_config import TrainConfig\n"
         "from fluidmanip.training.train import train\n"
         "cfg = load_yaml(TrainConfig, sys.argv[1])\n"
         "result = train(cfg, progress=False)\n"
@@ -190,7 +190,7 @@ def test_both_simulators_share_the_contract(tiny_dataset):
     from fluidmanip.groundtruth.solver import PBFSolver
     from fluidmanip.models.registry import build_model
     from fluidmanip.rollout import simulate_scene
-    from fluidmanip.scenes.config import build_scene, scene_config_from_dict
+    from fluidmanip.scenes.scene_config import build_scene, scene_config_from_dict
 
     with EpisodeFile(tiny_dataset) as ef:
         cfg = scene_config_from_dict(yaml.safe_load(ef.load(0).attrs["config"]))

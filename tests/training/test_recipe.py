@@ -82,7 +82,7 @@ def test_recipe_checkpoint_rolls_out_with_its_options(recipe_model, tiny_dataset
 
 def test_options_refuse_the_baselines():
     from fluidmanip.errors import ConfigError
-    from fluidmanip.training.config import TrainConfig
+    from fluidmanip.training.train_config import TrainConfig
 
     with pytest.raises(ConfigError, match="full and ablated"):
         settings_for(TrainConfig(train=("x",), model="gns", invariant_features=True), 0.006)

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.config import from_dict, load_yaml
+from fluidmanip.typed_config import from_dict, load_yaml
 from fluidmanip.errors import ConfigError
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.scenes.seeding import seed_liquid
 from fluidmanip.scenes.motions import make_motion
@@ -75,7 +75,7 @@ class SceneConfig:
 
 def resolve_mesh(ref: str, scale: float = 1.0, thin_shell: float | None = None):
     """A ``trimesh.Trimesh`` for a catalog name or a mesh file path."""
-    from fluidmanip.geometry.catalog import CATALOG, get_mesh
+    from fluidmanip.geometry.mesh_catalog import CATALOG, get_mesh
 
     if ref in CATALOG:
         mesh = get_mesh(ref)
@@ -91,7 +91,7 @@ def resolve_mesh(ref: str, scale: float = 1.0, thin_shell: float | None = None):
 
 
 def initial_pose(obj: ObjectConfig) -> np.ndarray:
-    return P.make_pose(obj.position, P.quat_from_rotvec(np.asarray(obj.rotation, dtype=np.float64)))
+    return pose.make_pose(obj.position, pose.quat_from_rotvec(np.asarray(obj.rotation, dtype=np.float64)))
 
 
 def build_scene(cfg: SceneConfig, spacing: float, clearance: float) -> Scene:

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from fluidmanip.errors import ConfigError
-from fluidmanip.scenes.config import FillConfig, ObjectConfig, SceneConfig, resolve_mesh
+from fluidmanip.scenes.scene_config import FillConfig, ObjectConfig, SceneConfig, resolve_mesh
 
 REFERENCE_SPACING = 0.006
 NOISE_FRACTION = 0.3  # share of training episodes with random jerks in the jug's motion
