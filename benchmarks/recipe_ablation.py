@@ -27,8 +27,8 @@ from pathlib import Path  # noqa: E402
 import torch  # noqa: E402
 
 from fluidmanip import checkpoint  # noqa: E402
-from fluidmanip.evaluation import suite  # noqa: E402
-from fluidmanip.evaluation.probes import free_fall  # noqa: E402
+from fluidmanip.experiments import suite  # noqa: E402
+from fluidmanip.experiments.probes import free_fall  # noqa: E402
 from fluidmanip.files import write_text  # noqa: E402
 
 OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_size", "lr_init", "lr_final",

@@ -17,7 +17,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from fluidmanip.evaluation.timing import benchmark, table  # noqa: E402
+from fluidmanip.experiments.timing import benchmark, table  # noqa: E402
 
 
 def main() -> None:

@@ -280,7 +280,9 @@ def cmd_rollout(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from fluidmanip.evaluation.evaluate import evaluate_file, markdown, reference_results, write_report
+    from fluidmanip.evaluation.evaluate import evaluate_file
+    from fluidmanip.experiments.references import reference_results
+    from fluidmanip.reports.evaluation_report import markdown, write_report
 
     if args.suite:
         return _evaluate_suite(args)
@@ -300,7 +302,8 @@ def cmd_evaluate(args) -> int:
 
 
 def _evaluate_suite(args) -> int:
-    from fluidmanip.evaluation import suite
+    from fluidmanip.experiments import suite
+    from fluidmanip.reports.suite_tables import table1
 
     models = [m for m in (args.models or "").split(",") if m]
     ckpts = [Path(c) for c in (args.checkpoints or "").split(",") if c]
@@ -316,14 +319,14 @@ def _evaluate_suite(args) -> int:
     summary = suite.summarize(rollouts)
     summary = suite.with_earlier_rows(summary, out) if args.references_only else summary
     written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
-    print(suite.table1(summary, list(sets)))
+    print(table1(summary, list(sets)))
     for w in written:
         print(w)
     return 0
 
 
 def cmd_benchmark_step(args) -> int:
-    from fluidmanip.evaluation.timing import benchmark, table
+    from fluidmanip.experiments.timing import benchmark, table
 
     models = [m for m in args.models.split(",") if m]
     from fluidmanip.models.registry import get_variant
@@ -338,7 +341,7 @@ def cmd_benchmark_step(args) -> int:
 
 
 def cmd_benchmark_radii(args) -> int:
-    from fluidmanip.evaluation.radii import plot_radius_study, radius_study
+    from fluidmanip.experiments.radii import plot_radius_study, radius_study
 
     result = radius_study(args.data, episodes=args.episodes)
     write_json(args.out / "radii.json", result)
@@ -375,27 +378,27 @@ def _named_checkpoints(text: str) -> dict[str, Path]:
 
 
 def cmd_experiment(args) -> int:
-    from fluidmanip.evaluation import experiments
+    from fluidmanip.experiments import manipulation
 
     ckpts = _named_checkpoints(args.checkpoints)
     if args.which == "two-jugs":
         if len(ckpts) != 1:
             raise FluidmanipError("two-jugs takes one checkpoint, e.g. --checkpoints full=fluidmanip/assets/demo_model.pt")
-        result = experiments.two_jugs(next(iter(ckpts.values())), args.out, frames=args.frames)
+        result = manipulation.two_jugs(next(iter(ckpts.values())), args.out, frames=args.frames)
         print(json.dumps(result, indent=1))
         return 0
     if args.which == "cement-mixer":
-        result = experiments.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames,
+        result = manipulation.cement_mixer(ckpts, args.out, episodes=args.episodes, frames=args.frames,
                                 projected=True if args.project_crossings else None)
         print(json.dumps({k: v["mean_rad_s"] for k, v in result.items()}, indent=1))
     else:
-        result = experiments.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
+        result = manipulation.tunnelling(ckpts, args.out, speeds=args.speeds, episodes=args.episodes, frames=args.frames)
         print(json.dumps(result, indent=1))
     return 0
 
 
 def cmd_report(args) -> int:
-    from fluidmanip.evaluation.page import manipulation_page
+    from fluidmanip.reports.manipulation_page import manipulation_page
 
     if not args.root.is_dir():
         raise FluidmanipError(f"{args.root} is not a folder; give the folder the manipulation commands wrote into")

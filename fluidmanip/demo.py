@@ -40,8 +40,10 @@ def run_demo(out: Path, frames: int = 240, seed: int = DEMO_SEED, checkpoint: Pa
     from fluidmanip.data.episodes import EpisodeFile
     from fluidmanip.data.generate import generate
     from fluidmanip.errors import DataError
-    from fluidmanip.evaluation import comparison
-    from fluidmanip.evaluation.evaluate import evaluate_file, reference_results, write_report
+    from fluidmanip.reports import comparison
+    from fluidmanip.evaluation.evaluate import evaluate_file
+    from fluidmanip.experiments.references import reference_results
+    from fluidmanip.reports.evaluation_report import write_report
     from fluidmanip.rollout import rollout_file
     from fluidmanip.checkpoint import simulator_from_checkpoint
     from fluidmanip.viz.episode import episode_objects, snapshot_frames

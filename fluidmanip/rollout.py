@@ -124,7 +124,7 @@ def _check_finite(x: np.ndarray, t: int) -> None:
 def _is_rollout_file(path: Path) -> bool:
     try:
         with h5py.File(path, "r") as f:
-            return episode_format._str(f.attrs.get("format", "")) == ROLLOUT_FORMAT
+            return episode_format.attr_text(f.attrs.get("format", "")) == ROLLOUT_FORMAT
     except OSError:
         return False
 

@@ -116,7 +116,8 @@ def write_episode(f: h5py.File, index: int, positions: np.ndarray, poses: np.nda
     g.attrs["complete"] = True
 
 
-def _str(x) -> str:
+def attr_text(x) -> str:
+    """An HDF5 attribute (bytes or str) as str."""
     return x.decode() if isinstance(x, bytes) else str(x)
 
 
@@ -129,7 +130,7 @@ def open_file(path: str | Path, fmt: str = FORMAT, kind: str = "episode", make: 
         f = h5py.File(path, "r")
     except OSError:
         raise DataError(f"{path} is not a readable HDF5 file (corrupt or truncated?); make it again with `{make}`") from None
-    if _str(f.attrs.get("format", "")) != fmt:
+    if attr_text(f.attrs.get("format", "")) != fmt:
         f.close()
         raise DataError(f"{path} is not a fluidmanip {kind} file (no format={fmt!r} attribute); make one with `{make}`")
     version = int(f.attrs.get("format_version", -1))
@@ -144,12 +145,12 @@ def read_meta(f: h5py.File) -> dict:
     for k in ("solver", "generator"):
         if k in meta:
             try:
-                meta[k] = json.loads(_str(meta[k]))
+                meta[k] = json.loads(attr_text(meta[k]))
             except ValueError:
                 raise DataError(f"{f.filename}: root attribute {k!r} is not valid JSON") from None
     for k in ("format", "scene", "package_version"):
         if k in meta:
-            meta[k] = _str(meta[k])
+            meta[k] = attr_text(meta[k])
     return meta
 
 
@@ -188,7 +189,7 @@ def _layout_problems(f: h5py.File, name: str) -> tuple[list[str], bool]:
         problems.append(f"episode {name}: positions have shape {pos.shape}: no frames or no particles")
     meshes = f.get("meshes")
     for m in np.atleast_1d(g.attrs["object_meshes"]):
-        key = _str(m)
+        key = attr_text(m)
         if meshes is None or key not in meshes or "vertices" not in meshes[key] or "faces" not in meshes[key]:
             problems.append(f"episode {name}: mesh {key!r} missing from /meshes")
     return problems, False
@@ -209,11 +210,11 @@ def read_episode(f: h5py.File, name: str, path: str | Path = "the file") -> Epis
     check_layout(f, name, path)
     g = f["episodes"][name]
     objects = tuple(
-        ObjectInfo(_str(n), _str(m), bool(k), bool(p))
+        ObjectInfo(attr_text(n), attr_text(m), bool(k), bool(p))
         for n, m, k, p in zip(g.attrs["object_names"], g.attrs["object_meshes"], g.attrs["object_kinematic"], g.attrs["object_plane"])
     )
     meshes = {o.mesh: (f["meshes"][o.mesh]["vertices"][()], f["meshes"][o.mesh]["faces"][()]) for o in objects}
-    attrs = {k: (_str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
+    attrs = {k: (attr_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
     positions, poses = g["positions"][()], g["poses"][()]
     for what, values in (("positions", positions), ("poses", poses)):
         where = first_nonfinite(values)
@@ -329,7 +330,7 @@ def validate(path: str | Path, check_values: bool = True) -> tuple[dict, list[st
                         problems.append(f"episode {name}: pose quaternions are not unit length")
             counts.append(pos.shape[1])
             frames.add(pos.shape[0])
-            objects.add(", ".join(f"{_str(n)}({'kinematic' if k else 'stationary'})"
+            objects.add(", ".join(f"{attr_text(n)}({'kinematic' if k else 'stationary'})"
                                   for n, k in zip(g.attrs["object_names"], g.attrs["object_kinematic"])))
         summary = {
             "path": str(path),

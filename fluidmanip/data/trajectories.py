@@ -136,7 +136,7 @@ class TrajectoryFile:
             raise DataError(f"{self.path} does not exist")
         try:
             with h5py.File(self.path, "r") as f:
-                fmt = episodes._str(f.attrs.get("format", ""))
+                fmt = episodes.attr_text(f.attrs.get("format", ""))
         except OSError:
             raise DataError(f"{self.path} is not a readable HDF5 file (corrupt or truncated?)") from None
         if fmt == ROLLOUT_FORMAT:
@@ -190,7 +190,7 @@ class TrajectoryFile:
         if self.is_rollout and "predicted" not in g:
             raise DataError(f"{self.path}: episode {name} has no 'predicted' dataset; write it again with `fluidmanip rollout`")
         objects = tuple(
-            episodes.ObjectInfo(episodes._str(n), episodes._str(m), bool(k), bool(p))
+            episodes.ObjectInfo(episodes.attr_text(n), episodes.attr_text(m), bool(k), bool(p))
             for n, m, k, p in zip(g.attrs["object_names"], g.attrs["object_meshes"], g.attrs["object_kinematic"],
                                   g.attrs["object_plane"])
         )
@@ -199,7 +199,7 @@ class TrajectoryFile:
                       for o in objects}
         except KeyError as exc:
             raise DataError(f"{self.path}: episode {name} names a mesh missing from /meshes ({exc})") from None
-        attrs = {k: (episodes._str(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
+        attrs = {k: (episodes.attr_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
         poses = np.asarray(g["poses"][()], dtype=np.float64)
         bad = episodes.first_nonfinite(poses)
         if bad is not None:

@@ -1,4 +1,4 @@
-"""`fluidmanip evaluate ROLLOUTS`: metrics of a rollout file as JSON, a markdown table and a PNG.
+"""Metrics of one rollout file, per episode and over the file (``fluidmanip evaluate ROLLOUTS`` reports them).
 
 Per episode: the mean Chamfer distance over the predicted frames (frames H+1 .. T-1; the first
 H + 1 frames are copied from the ground truth), the step-wise Chamfer curve, the position MSE, and
@@ -9,8 +9,9 @@ jug) and of the density (mean neighbour count) to the ground truth over frames. 
 reported in millimetres.
 
 Every rollout file records what made it (``kind``: learned, trivial or floor, :class:`fluidmanip.rollout.PredictorKind`),
-and so does every result. :func:`reference_results` scores the references (:mod:`fluidmanip.trivial.registry`) on
-the episodes and frames of a learned rollout file, so a single file's report shows them beside the model.
+and so does every result. The references scored on the same episodes are
+:func:`fluidmanip.experiments.references.reference_results`; the JSON, markdown and PNG report is
+:mod:`fluidmanip.reports.evaluation_report`.
 """
 
 from __future__ import annotations
@@ -20,19 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.data.episodes import EpisodeFile
-from fluidmanip.errors import DataError
-from fluidmanip.evaluation import comparison
+from fluidmanip.data.episodes import attr_text
 from fluidmanip.evaluation.metrics import (chamfer_curve, crossed_between, crossed_walls, inside_solids, neighbour_density,
                                            position_mse, poured_fraction)
-from fluidmanip.files import write_json, write_text
 from fluidmanip.geometry.query import BodyMesh
 from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
-from fluidmanip.rollout import open_rollouts, predictor_kind
-
-
-def _str(x) -> str:
-    return x.decode() if isinstance(x, bytes) else str(x)
+from fluidmanip.rollout import PredictorKind, open_rollouts, predictor_kind
 
 
 def _finite_mean(values) -> float:
@@ -58,7 +52,7 @@ def _physics(f, g, true: np.ndarray, pred: np.ndarray, poses: np.ndarray) -> dic
     out["density_curve_predicted"] = dens_p.tolist()
     kin = [k for k, v in enumerate(g.attrs["object_kinematic"]) if bool(v)]
     if kin:
-        mesh = _str(g.attrs["object_meshes"][kin[0]])
+        mesh = attr_text(g.attrs["object_meshes"][kin[0]])
         verts = f["meshes"][mesh]["vertices"][()]
         pt = poured_fraction(true[frames], poses[frames, kin[0]], verts)
         pp = poured_fraction(pred[frames], poses[frames, kin[0]], verts)
@@ -72,15 +66,15 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     """Metrics of every episode of a rollout file, and their mean and std."""
     rows = []
     with open_rollouts(path) as f:
-        solver = json.loads(_str(f.attrs["solver"])) if "solver" in f.attrs else None
+        solver = json.loads(attr_text(f.attrs["solver"])) if "solver" in f.attrs else None
         for name in sorted(f["episodes"]):
             g = f["episodes"][name]
             true, pred, poses = g["positions"][()], g["predicted"][()], g["poses"][()]
             curve = chamfer_curve(pred, true)
             row = {
                 "episode": name,
-                "scene": _str(g.attrs.get("scene", "")),
-                "model": _str(g.attrs.get("model", "")),
+                "scene": attr_text(g.attrs.get("scene", "")),
+                "model": attr_text(g.attrs.get("model", "")),
                 "kind": predictor_kind(g.attrs).value,
                 "particles": int(true.shape[1]),
                 "frames": int(true.shape[0]),
@@ -91,7 +85,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
             }
             row.update(_physics(f, g, true, pred, poses))
             if leaks:
-                names = [_str(m) for m in g.attrs["object_meshes"]]
+                names = [attr_text(m) for m in g.attrs["object_meshes"]]
                 planes = [bool(p) for p in g.attrs["object_plane"]]
                 bodies = [None if p else BodyMesh(f["meshes"][m]["vertices"][()], f["meshes"][m]["faces"][()])
                           for m, p in zip(names, planes)]
@@ -121,7 +115,7 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
     scores = np.array([r["chamfer_mm"] for r in rows])
     return {
         "file": str(path),
-        "kind": rows[0]["kind"] if rows else comparison.LEARNED.value,
+        "kind": rows[0]["kind"] if rows else PredictorKind.LEARNED.value,
         "solver": solver,  # the ground truth's settings (of the episodes the rollouts were scored against)
         "definition": "Chamfer = 1/2 (mean_a min_b |a-b| + mean_b min_a |a-b|), averaged over predicted frames; mm",
         "chamfer_mm_mean": float(np.nanmean(scores)),
@@ -129,70 +123,3 @@ def evaluate_file(path: str | Path, leaks: bool = True) -> dict:
         "ms_per_step_mean": _finite_mean([r["ms_per_step"] for r in rows]),  # NaN for teacher-forced files (untimed)
         "episodes": rows,
     }
-
-
-def reference_results(path: str | Path, out_dir: str | Path, leaks: bool = False, device: str = "cpu") -> dict[str, dict]:
-    """Results of every reference on the episodes and frames of the rollout file ``path``, by name.
-
-    Their rollout files (``out_dir/<name>-<stem>.h5``, kept when present) start from the file's source episodes
-    (its ``source`` attribute), so they see the same copied frames and controls as the model.
-    """
-    from fluidmanip.trivial.registry import reference_rollouts  # the registry imports the ground truth: only here
-
-    with open_rollouts(path) as f:
-        source = Path(_str(f.attrs.get("source", "")))
-        names = sorted(f["episodes"])
-        frames = min(int(f["episodes"][n]["predicted"].shape[0]) for n in names)
-    if not source.is_file():
-        raise DataError(f"the episodes {path} was rolled out on ({source}) are missing: the references need them")
-    with EpisodeFile(source) as ef:
-        index = [ef.names.index(n) for n in names if n in ef.names]
-    files = reference_rollouts(source, out_dir, Path(path).stem, frames=frames, episodes=index, device=device)
-    return {name: evaluate_file(p, leaks=leaks) for name, p in files.items()}
-
-
-def markdown(result: dict, references: dict[str, dict] | None = None) -> str:
-    """Per-episode table of ``result``; with ``references``, their mean rows below it and, in words, whether
-    the model loses to a trivial predictor."""
-    nan = float("nan")
-    lines = ["| episode | scene | N | Chamfer (mm) | RMSE (mm) | leaks pred | leaks GT | crossings/step pred | crossings/step GT | ms/step |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in result["episodes"]:
-        lines.append(f"| {r['episode']} | {r['scene']} | {r['particles']} | {r['chamfer_mm']:.2f} | {r['position_rmse_mm']:.2f} | "
-                     f"{r.get('leak_fraction_predicted', nan):.3f} | {r.get('leak_fraction_ground_truth', nan):.3f} | "
-                     f"{r.get('crossings_per_step_predicted', nan):.4f} | {r.get('crossings_per_step_ground_truth', nan):.4f} | "
-                     f"{r['ms_per_step']:.1f} |")
-    lines.append(f"| **mean ± std** | | | **{result['chamfer_mm_mean']:.2f} ± {result['chamfer_mm_std']:.2f}** | | | | | | "
-                 f"{result['ms_per_step_mean']:.1f} |")
-    if references:
-        label = (result["episodes"][0]["model"] if result["episodes"] else "") or "model"
-        for name, r in references.items():
-            lines.append(f"| {name} ({r['kind']}) | | | {r['chamfer_mm_mean']:.2f} ± {r['chamfer_mm_std']:.2f} | | | | | | |")
-        values = {label: result["chamfer_mm_mean"], **{n: r["chamfer_mm_mean"] for n, r in references.items()}}
-        kinds = {label: comparison.PredictorKind(result.get("kind", "learned")),
-                 **{n: comparison.PredictorKind(r["kind"]) for n, r in references.items()}}
-        lines += ["", *comparison.verdict_lines({"mean over episodes": values}, kinds, "Chamfer distance", "{:.2f}")]
-    return "\n".join(lines) + "\n"
-
-
-def write_report(result: dict, out_dir: str | Path, stem: str = "evaluation", references: dict[str, dict] | None = None) -> list[Path]:
-    """``stem.json``, ``stem.md`` and ``stem.png`` (step-wise Chamfer, median and MAD band) in ``out_dir``; with
-    ``references`` (:func:`reference_results`), their results go into the JSON (``references``), the table and
-    the figure (mean curves) too."""
-    from fluidmanip.viz.render import plot_curves  # matplotlib and the renderer: only when a report is drawn
-
-    out_dir = Path(out_dir)
-    paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.md", out_dir / f"{stem}.png"]
-    write_json(paths[0], {**result, "references": references} if references else result)
-    write_text(paths[1], markdown(result, references))
-    length = min(len(r["chamfer_curve_mm"]) for r in result["episodes"])
-    curves = np.array([r["chamfer_curve_mm"][:length] for r in result["episodes"]])
-    med = np.median(curves, 0)
-    mad = np.median(np.abs(curves - med), 0)
-    label = result["episodes"][0]["model"] or "model"
-    lines = {label: curves.mean(0)}
-    for name, r in (references or {}).items():
-        lines[name] = np.mean([e["chamfer_curve_mm"][:length] for e in r["episodes"]], 0)
-    plot_curves(paths[2], lines, {label: (np.maximum(med - mad, 0), med + mad)}, xlabel="frame",
-                ylabel="Chamfer distance (mm)", title="step-wise Chamfer (mean; band: median ± MAD)")
-    return paths

@@ -1,6 +1,6 @@
 """Learned values beside the references: losses are found and named in words."""
 
-from fluidmanip.evaluation import comparison as C
+from fluidmanip.reports import comparison as C
 
 KINDS = {"full": C.LEARNED, "gns": C.LEARNED, "static": C.TRIVIAL, "carried": C.TRIVIAL, "chaos_floor": C.FLOOR}
 

@@ -55,7 +55,7 @@ def test_page_collects_every_part(tmp_path):
 
 
 def test_trajectory_figure_draws_only_the_chosen_runs(tmp_path):
-    from fluidmanip.evaluation.page import _pours
+    from fluidmanip.reports.manipulation_page import _pours
 
     for name in ("closed-seed1-0.10", "target-0.10"):
         d = tmp_path / "pour" / name

@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from fluidmanip.evaluation.probes import free_fall
+from fluidmanip.experiments.probes import free_fall
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
 

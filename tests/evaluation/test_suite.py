@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from fluidmanip.evaluation.suite import table1
+from fluidmanip.reports.suite_tables import table1
 from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import train
 
@@ -23,7 +23,7 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
         cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / model), model=model, latent=8, processor_steps=1,
                           steps=2, stats_samples=2, valid_every=0)
         ckpts.append(str(train(cfg, progress=False).checkpoint))
-    import fluidmanip.evaluation.suite as S
+    import fluidmanip.experiments.suite as S
 
     monkeypatch.setitem(S.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
     monkeypatch.setitem(S.SNAPSHOT_SETS, "mini", ("Wine-Beaker",))
@@ -69,7 +69,7 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
 def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
     """--project-crossings gives every model the same post-step correction (a rollout file per model)."""
     from fluidmanip.checkpoint import load
-    from fluidmanip.evaluation.suite import run_rollouts
+    from fluidmanip.experiments.suite import run_rollouts
 
     cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
                       stats_samples=2, valid_every=0)
@@ -87,7 +87,7 @@ def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
 @pytest.mark.slow
 def test_suite_sets_can_be_chosen(tmp_path):
     from fluidmanip.errors import ConfigError
-    from fluidmanip.evaluation.suite import test_sets
+    from fluidmanip.experiments.suite import test_sets
 
     with pytest.raises(ConfigError, match="unknown test set 'Rotatio'"):
         test_sets("paper", tmp_path, 1, 2, 8, only=["Rotatio"])
@@ -106,7 +106,8 @@ def test_table_names_a_learned_value_that_loses_to_a_trivial_one():
 
 
 def test_rows_from_different_ground_truths_are_named():
-    from fluidmanip.evaluation.suite import ground_truth_note, physics_table, with_earlier_rows
+    from fluidmanip.experiments.suite import with_earlier_rows
+    from fluidmanip.reports.suite_tables import ground_truth_note, physics_table
 
     row = {"chamfer_mm_std": 0.0, "particles": 10, "chamfer_mm_mean": 1.0}
     now = {"static": {"S": {**row, "kind": "trivial", "solver": {"friction": 0.5, "substeps": 4}}}}

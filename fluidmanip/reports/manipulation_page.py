@@ -11,7 +11,7 @@ under ``ROOT`` and writes ``ROOT/README.md`` plus ``ROOT/mpc_pours.png``; it run
 
 A missing part is listed as missing rather than failing the page. Rows of the references (trivial
 predictors, chaos floor; their ``kind`` in the result files) stand beside the learned rows, and a learned
-value that loses to a trivial one is named in words under its table (:mod:`fluidmanip.evaluation.comparison`).
+value that loses to a trivial one is named in words under its table (:mod:`fluidmanip.reports.comparison`).
 Hand-written notes the page keeps: ``ROOT/PROVENANCE.md`` (under the title) and ``ROOT/<part>/PROVENANCE.md``
 (under that part's heading) say what the numbers were measured with; ``ROOT/NOTES.md`` is the discussion.
 """
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fluidmanip.evaluation import comparison
+from fluidmanip.reports import comparison
 from fluidmanip.atomic import atomic_file
 from fluidmanip.files import write_text
 

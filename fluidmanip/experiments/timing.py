@@ -67,7 +67,7 @@ def measure(model_name: str, particles: int, latent: int, steps: int, device: st
 
 
 def run_in_subprocess(model: str, particles: int, latent: int, steps: int, device: str, repeats: int, split: bool = True) -> dict:
-    code = ("import json, sys; from fluidmanip.evaluation.timing import measure; "
+    code = ("import json, sys; from fluidmanip.experiments.timing import measure; "
             f"print(json.dumps(measure({model!r}, {particles}, {latent}, {steps}, {device!r}, {repeats}, {split})))")
     env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fluidmanip.data.episodes import attr_text
 from fluidmanip.typed_config import to_dict
 from fluidmanip.files import write_json
 from fluidmanip.geometry import pose
@@ -32,10 +33,6 @@ from fluidmanip.rollout import PredictorKind
 from fluidmanip.trivial.registry import REFERENCES, check_model_names, reference_rollouts
 
 TRIVIAL_ONLY = [n for n, r in REFERENCES.items() if r.kind is PredictorKind.TRIVIAL]
-
-
-def _s(x) -> str:
-    return x.decode() if isinstance(x, bytes) else str(x)
 
 
 def _own_data(scene: str, episodes: int, seed: int, path: Path, frames: int | None = None) -> None:
@@ -96,9 +93,9 @@ def cement_mixer(checkpoints: dict[str, Path], out: Path, episodes: int = 2, see
             for name in sorted(f["episodes"]):
                 g = f["episodes"][name]
                 pos = g["predicted"][()] if path else g["positions"][()]
-                drum = [i for i, m in enumerate(g.attrs["object_names"]) if _s(m) == "drum"][0]
+                drum = [i for i, m in enumerate(g.attrs["object_names"]) if attr_text(m) == "drum"][0]
                 poses = g["poses"][()][:, drum]
-                v = f["meshes"][_s(g.attrs["object_meshes"][drum])]["vertices"][()]
+                v = f["meshes"][attr_text(g.attrs["object_meshes"][drum])]["vertices"][()]
                 center = pose.apply(poses, np.broadcast_to(0.5 * (v.min(0) + v.max(0)), (len(poses), 3)))
                 axes = pose.quat_rotate(poses[:, 3:], np.broadcast_to([0.0, 0.0, 1.0], (len(poses), 3)))
                 curves.setdefault(label, []).append(angular_velocity_curve(pos, center, axes, dt=1.0 / 60.0))
@@ -243,7 +240,7 @@ def two_jugs(checkpoint: Path, out: Path, seed: int = 2, episode: int = 0, frame
             rows.append((f"ground truth: {label}", g["positions"][()]))
             rows.append((f"learned: {label}", g["predicted"][()]))
             if objects is None:
-                objects = [RenderObject(name=_s(n), vertices=f["meshes"][_s(m)]["vertices"][()], faces=f["meshes"][_s(m)]["faces"][()],
+                objects = [RenderObject(name=attr_text(n), vertices=f["meshes"][attr_text(m)]["vertices"][()], faces=f["meshes"][attr_text(m)]["faces"][()],
                                         poses=g["poses"][()][:, k], is_floor=bool(g.attrs["object_plane"][k]))
                            for k, (n, m) in enumerate(zip(g.attrs["object_names"], g.attrs["object_meshes"]))]
     t = len(rows[0][1])

@@ -1,0 +1,166 @@
+"""The paper's evaluation suite: Table 1, Figure 9 and the rollout snapshots, from one command.
+
+Stages pass files: test sets are episode files (generated when missing), every model's rollout on
+every set is a rollout file under ``OUT/rollouts/``, and the tables and figures
+(:mod:`fluidmanip.reports.suite_tables`, :mod:`fluidmanip.reports.suite_figures`) are computed from those
+files alone, so a rerun only redoes what is missing. Beside the models, every set gets the
+references' rollout files (:mod:`fluidmanip.trivial.registry`: the trivial predictors static, carried
+and ballistic, and the chaos floor); Table 1 shows them and names, in words, a learned value that loses
+to a trivial one.
+
+    fluidmanip evaluate --suite paper --models full,ablated,gns,mgn,mgn_star \\
+        --checkpoints runs/full/checkpoint.pt,...  --data-dir data/suite --out results/paper
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from fluidmanip.errors import ConfigError
+from fluidmanip.evaluation.evaluate import evaluate_file
+from fluidmanip.files import write_json, write_text
+from fluidmanip.reports import comparison
+from fluidmanip.reports.suite_figures import figure9, snapshots, video
+from fluidmanip.reports.suite_tables import TABLE3_OBJECTS, kinds, physics_table, table1, table3
+from fluidmanip.trivial.registry import check_model_names, reference_rollouts
+
+# Test-set name -> scene family (the paper's Table 1 rows, plus the teapot of its Figure 1).
+SUITES = {
+    "paper": {
+        "Translation": "translation",
+        "Rotation": "rotation",
+        "Full-Body": "fullbody",
+        "Wine-Beaker": "wine_beaker",
+        "Martini-Bottle": "martini_bottle",
+        "Teapot": "teapot",
+    },
+    # Zero-shot manipulations (the paper's Section 4.4): models trained on the pour families only.
+    "novel": {
+        "Stirring": "stirring",
+        "Scooping": "scooping",
+        "Two-Jugs": "two_jugs",
+        "Teapot": "teapot",
+    },
+}
+# Sets whose first episode is drawn as a snapshot grid (and, with --videos, a video) of all models.
+SNAPSHOT_SETS = {
+    "paper": ("Wine-Beaker", "Martini-Bottle"),
+    "novel": ("Stirring", "Scooping", "Two-Jugs", "Teapot"),
+}
+
+
+def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int | None, workers: int = 1,
+              only: list[str] | None = None) -> dict[str, Path]:
+    """Episode files of the suite's test sets (all, or the names in ``only``) under ``data_dir`` (generated,
+    or resumed, when incomplete)."""
+    from fluidmanip.data.generate import generate
+
+    if suite not in SUITES:
+        raise ConfigError(f"unknown suite {suite!r}; choose one of {', '.join(SUITES)}")
+    unknown = [n for n in only or [] if n not in SUITES[suite]]
+    if unknown:
+        raise ConfigError(f"unknown test set {unknown[0]!r} in suite {suite!r}; choose from {', '.join(SUITES[suite])}")
+    out = {}
+    for name, family in SUITES[suite].items():
+        if only and name not in only:
+            continue
+        path = Path(data_dir) / f"{family}-test.h5"
+        generate(family, episodes, seed, path, workers=workers, frames=frames, progress=True)
+        out[name] = path
+    return out
+
+
+def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
+                 frames: int | None = None, project_crossings: bool = False,
+                 episodes: int | None = None) -> dict[tuple[str, str], Path]:
+    """Roll every model out on every set (its first ``episodes`` episodes, ``frames`` frames), and write the
+    references' rollouts beside them; an existing rollout file is kept. Keys are ``(model or reference, set)``.
+
+    ``project_crossings`` turns the crossing projection on for every model (offset half a particle
+    spacing), so that all models are compared under the same post-step correction.
+    """
+    from fluidmanip.checkpoint import load, simulator_from_checkpoint  # the learned side: loaded only to roll out
+    from fluidmanip.rollout import rollout_file
+
+    check_model_names(checkpoints)
+    paths = {}
+    for model, ckpt in checkpoints.items():
+        sim = None
+        for name, data in sets.items():
+            path = out / "rollouts" / f"{model}-{name}.h5"
+            if not path.exists():
+                if sim is None:
+                    over = {"crossing_offset": 0.5 * float(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
+                    sim, _ = simulator_from_checkpoint(ckpt, device, **over)
+                rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames,
+                             episodes=None if episodes is None else list(range(episodes)))
+            paths[(model, name)] = path
+    for name, data in sets.items():
+        refs = reference_rollouts(data, out / "rollouts", name, frames=frames, device=device,
+                                  episodes=None if episodes is None else list(range(episodes)))
+        paths.update({(ref, name): p for ref, p in refs.items()})
+    return paths
+
+
+def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
+    """Per (model, set): mean and std over episodes of the mean Chamfer (mm), its step-wise curve
+    (mean, median, median absolute deviation), and ms per step."""
+    out = {}
+    for (model, name), path in rollouts.items():
+        r = evaluate_file(path, leaks=True)
+        curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
+        med = np.median(curves, 0)
+        out.setdefault(model, {})[name] = {
+            "kind": r["kind"],
+            "solver": r["solver"],
+            "chamfer_mm_mean": r["chamfer_mm_mean"],
+            "chamfer_mm_std": r["chamfer_mm_std"],
+            "ms_per_step": r["ms_per_step_mean"],
+            "particles": int(np.mean([e["particles"] for e in r["episodes"]])),
+            "episodes": len(r["episodes"]),
+            "leak_fraction_predicted": float(np.mean([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "leak_fraction_max": float(np.max([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "poured_gap_max": float(np.max([e.get("poured_gap", np.nan) for e in r["episodes"]])),
+            "density_gap_max": float(np.max([e["density_gap"] for e in r["episodes"]])),
+            "curve_mean": curves.mean(0).tolist(),
+            "curve_median": med.tolist(),
+            "curve_mad": np.median(np.abs(curves - med), 0).tolist(),
+            "rollouts": str(path),
+        }
+    return out
+
+
+def with_earlier_rows(summary: dict, out: Path) -> dict:
+    """``summary`` with the rows of ``out/results.json`` for the models it lacks put first (an earlier run's
+    learned rows, when only the references were rolled out now)."""
+    path = Path(out) / "results.json"
+    earlier = json.loads(path.read_text()) if path.is_file() else {}
+    return {**{m: rows for m, rows in earlier.items() if m not in summary}, **summary}
+
+
+def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS, suite: str = "paper",
+                       videos: bool = False) -> list[Path]:
+    """Write the suite's pages into ``out``: ``results.json`` (``summary``), Table 1, the physics table, Table 3
+    (graph sizes of ``objects``), Figure 9, and snapshots (with ``videos``, mp4s too) of the learned models on the
+    suite's snapshot sets; returns the paths written."""
+    sets = list(dict.fromkeys(name for _, name in rollouts))
+    written = [write_text(out / "table1.md", table1(summary, sets)), write_json(out / "results.json", summary),
+               write_text(out / "physics.md", physics_table(summary, sets)), write_text(out / "table3_graph_sizes.md", table3(objects))]
+    written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
+    # Pictures show the ground truth and the learned models; the references' numbers are in the tables.
+    k = kinds(summary)
+    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is comparison.LEARNED}
+    for name in SNAPSHOT_SETS.get(suite, ()):
+        if name in sets:
+            stem = name.lower().replace('-', '_')
+            p = snapshots(rollouts, name, out / f"snapshots_{stem}.png")
+            if p:
+                written.append(p)
+            if videos:
+                p = video(rollouts, name, out / f"video_{stem}.mp4")
+                if p:
+                    written.append(p)
+    return written
