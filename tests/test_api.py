@@ -26,6 +26,7 @@ def test_top_level_names():
         fm.simulat  # noqa: B018
 
 
+@pytest.mark.slow
 def test_scene_and_ground_truth_reproduce_a_generated_episode(tiny_dataset):
     """fm.scene settles once (the shared step); fm.GroundTruth then runs bit for bit what `generate` stored for the
     same scene file, seed and episode, which settled inside the solver instead."""
@@ -43,12 +44,12 @@ def test_both_simulators_start_from_the_same_frame_0(tiny_dataset):
     from fluidmanip.models.registry import build_model
     from fluidmanip.simulator import GraphSettings
 
-    seeded = fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=0, frames=8, settle_liquid=False)
+    seeded = fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=0, frames=3, settle_liquid=False)
     assert seeded.settle_frames > 0
     truth = fm.simulate(fm.GroundTruth(), seeded)
     model = fm.LearnedSimulator(build_model("ablated", latent=8, steps=1), GraphSettings(0.009, 0.0144, mesh_nodes=False))
-    learned = fm.simulate(model, seeded, frames=3)
-    assert truth.shape == (8, len(seeded.particles), 3) and learned.shape == (3, len(seeded.particles), 3)
+    learned = fm.simulate(model, seeded, frames=2)
+    assert truth.shape == (3, len(seeded.particles), 3) and learned.shape == (2, len(seeded.particles), 3)
     np.testing.assert_array_equal(learned[0], truth[0])
     assert np.abs(truth[0] - seeded.particles).max() > 1e-4  # settling moved the liquid: the check above has teeth
 

@@ -32,6 +32,7 @@ def test_generate_inspect_render(tmp_path):
     assert len(pngs) == 1 and len(mp4s) == 1 and mp4s[0].stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_listings():
     assert "teapot" in cli("meshes").stdout
     scenes = cli("scenes").stdout
@@ -39,11 +40,22 @@ def test_listings():
         assert name in scenes
 
 
+def test_scene_listing_in_process(capsys):
+    """The fast loop's listing check: `fluidmanip scenes` run in this process (the meshes listing loads every mesh)."""
+    from fluidmanip.cli import main
+
+    assert main(["scenes"]) == 0
+    scenes = capsys.readouterr().out
+    for name in ("translation", "rotation", "fullbody", "stirring", "scooping", "teapot", "cement_mixer", "two_jugs"):
+        assert name in scenes
+
+
 @pytest.mark.parametrize("args, message", [
     (["generate", "--scene", "nonsense", "--out", "x.h5"], "unknown scene 'nonsense'"),
     (["generate", "--scene", "missing.yaml", "--out", "x.h5"], "does not exist"),
     (["inspect", "missing.h5"], "does not exist"),
-    (["rollout", "--checkpoint", "none.pt", "--data", "x.h5", "--out", "y.h5"], "does not exist"),
+    pytest.param(["rollout", "--checkpoint", "none.pt", "--data", "x.h5", "--out", "y.h5"], "does not exist",
+                 marks=pytest.mark.slow),  # ~12 s: the rollout command imports the whole learned stack first
     (["train", "--config", "none.yaml"], "does not exist"),
 ])
 def test_bad_input_gives_one_clear_line(tmp_path, args, message):

@@ -189,6 +189,7 @@ def test_argument_errors_are_one_line(cli):
     assert_refused(cli("nonsense"), 2, "invalid choice")
 
 
+@pytest.mark.slow
 def test_a_real_process_prints_one_line_and_the_environment_variable_shows_the_traceback(work):
     args = [sys.executable, "-m", "fluidmanip.cli", "render", str(work / "tiny.h5"), "--episode", "9", "--out", str(work / "o")]
     r = subprocess.run(args, capture_output=True, text=True, env=ENV)

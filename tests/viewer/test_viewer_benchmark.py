@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_viewer_benchmark_small(tmp_path):
     out = tmp_path / "viewer.json"
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "viewer.py"), "--particles", "300", "--frames", "20",

@@ -13,7 +13,9 @@ from fluidmanip.viewer.browser import browser_unavailable, headless_page, partic
 from fluidmanip.viewer.serve import running_viewer
 
 WHY = browser_unavailable()
-pytestmark = pytest.mark.skipif(WHY is not None, reason=f"viewer browser test needs headless Chromium: {WHY}")
+# Starting Chromium and software WebGL takes about a minute on two cores: outside the fast loop.
+pytestmark = [pytest.mark.skipif(WHY is not None, reason=f"viewer browser test needs headless Chromium: {WHY}"),
+              pytest.mark.slow]
 
 DRAWN = 2e-3  # share of the scene region's pixels: a 5x5x5 block of particles covers about 2 % of it
 TIMEOUT_S = 180.0  # a bound, not a measurement: software WebGL on a loaded 2-core machine is slow to start
