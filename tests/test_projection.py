@@ -80,3 +80,39 @@ def test_crossed_walls_marks_each_particle_and_leaks_split_walls_from_floor():
     inside = np.array([[-0.01, 0.0, 0.05], [0.05, 0.0, 0.05], [0.05, 0.0, -0.01]])  # in the wall, free, below the floor
     walls, floors = inside_solids(inside[None], np.stack([poses[0, 0], floor_pose[0]])[None], [body, None], [False, True])
     assert walls[0].tolist() == [True, False, False] and floors[0].tolist() == [False, False, True]
+
+
+def _wall(faces_shift: int = 0, x: float = 0.0):
+    """The 4 mm wall (faces at x = +-0.002 about ``x``), its faces listed from ``faces_shift`` on (the crossed face
+    takes every index, 0 included, as the shift runs over the faces)."""
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    return np.asarray(wall.vertices) + [x, 0.0, 0.0], np.roll(np.asarray(wall.faces), faces_shift, axis=0)
+
+
+def test_slip_is_the_default_and_each_particle_gets_its_own_depth():
+    """Two particles driven into a resting wall by different depths: each lands on the offset plane with its own
+    tangential motion kept (the default), whatever index the crossed face has."""
+    x0 = torch.tensor([[0.006, 0.0, 0.0], [0.010, 0.02, 0.01]], dtype=torch.float64)
+    x1 = torch.tensor([[-0.001, 0.01, -0.005], [0.0005, 0.03, 0.0]], dtype=torch.float64)
+    expect = np.array([[0.005, 0.01, -0.005], [0.005, 0.03, 0.0]])
+    pose = torch.tensor(P.make_pose([0, 0, 0]))[None]
+    for shift in range(12):
+        meshes = SceneMeshes.from_arrays([_wall(shift)], [False], dtype=torch.float64)
+        fixed, n = project_crossings(x0, x1, pose, pose, meshes, 0.003)
+        assert n == 2, shift
+        np.testing.assert_allclose(fixed.numpy(), expect, atol=1e-12)
+        stop, _ = project_crossings(x0, x1, pose, pose, meshes, 0.003, slip=False)
+        f = np.array([(0.006 - 0.002) / 0.007, (0.010 - 0.002) / 0.0095])[:, None]  # share of each path before the face
+        np.testing.assert_allclose(stop.numpy(), x0.numpy() + f * (x1 - x0).numpy() + [0.003, 0.0, 0.0], atol=1e-12)
+
+
+def test_every_object_is_checked_and_counted():
+    """Three resting walls: the first is crossed by nobody, the second and third by one particle each. Both are put
+    back and the count is their sum."""
+    meshes = SceneMeshes.from_arrays([_wall(x=0.5), _wall(x=0.0), _wall(x=0.2)], [False] * 3, dtype=torch.float64)
+    poses = torch.tensor(np.stack([P.make_pose([0, 0, 0])] * 3))
+    x0 = torch.tensor([[0.006, 0.0, 0.0], [0.206, 0.0, 0.0], [0.1, 0.0, 0.0]], dtype=torch.float64)
+    x1 = torch.tensor([[-0.001, 0.01, 0.0], [0.199, -0.01, 0.0], [0.1, 0.01, 0.0]], dtype=torch.float64)
+    fixed, n = project_crossings(x0, x1, poses, poses, meshes, 0.003)
+    assert n == 2
+    np.testing.assert_allclose(fixed.numpy(), [[0.005, 0.01, 0.0], [0.205, -0.01, 0.0], [0.1, 0.01, 0.0]], atol=1e-12)
