@@ -39,6 +39,7 @@ def test_scene_and_ground_truth_reproduce_a_generated_episode(tiny_dataset):
     assert fm.scene(_tiny_scene_file(tiny_dataset), seed=0, episode=1).particles.tobytes() == scene.particles.tobytes()
 
 
+@pytest.mark.slow
 def test_both_simulators_start_from_the_same_frame_0(tiny_dataset):
     """A scene that still needs settling: the learned simulator gets the ground truth's frame 0, not the seeded liquid."""
     from fluidmanip.models.registry import build_model
@@ -52,6 +53,33 @@ def test_both_simulators_start_from_the_same_frame_0(tiny_dataset):
     assert truth.shape == (3, len(seeded.particles), 3) and learned.shape == (2, len(seeded.particles), 3)
     np.testing.assert_array_equal(learned[0], truth[0])
     assert np.abs(truth[0] - seeded.particles).max() > 1e-4  # settling moved the liquid: the check above has teeth
+
+
+def test_both_simulators_settle_a_small_scene_to_the_same_frame_0():
+    """The fast counterpart on a scene built in code: a 75-particle block seeded 2 mm above a floor, one damped
+    settling frame. The learned simulator's frame 0 is the ground truth's settled liquid, not the seeded one."""
+    import trimesh
+
+    from fluidmanip.models.registry import build_model
+    from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
+    from fluidmanip.scenes.seeding import lattice
+    from fluidmanip.simulator import GraphSettings
+
+    s = 0.006
+    pts = lattice([0.0, 0.0, 0.005], [5 * s, 5 * s, 0.005 + 3 * s], s).astype(np.float32)
+    floor = trimesh.creation.box([0.5, 0.5, 0.02])
+    floor.apply_translation([0, 0, -0.01])
+    obj = SceneObject("floor", "floor", np.asarray(floor.vertices, np.float32), np.asarray(floor.faces, np.int32),
+                      ObjectType.STATIONARY, True)
+    poses = np.zeros((3, 1, 7))
+    poses[..., 6] = 1.0
+    seeded = Scene("block", (obj,), poses, pts, settle_frames=1)
+    truth = fm.simulate(fm.GroundTruth(), seeded)
+    model = fm.LearnedSimulator(build_model("ablated", latent=8, steps=1), GraphSettings(0.009, 0.0144, mesh_nodes=False))
+    learned = fm.simulate(model, seeded, frames=2)
+    assert truth.shape == (3, len(pts), 3) and learned.shape == (2, len(pts), 3)
+    np.testing.assert_array_equal(learned[0], truth[0])
+    assert np.abs(truth[0] - pts).max() > 1e-3  # settling dropped the block onto the floor: the check has teeth
 
 
 def test_load_episodes(tiny_dataset):
