@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export OMP_WAIT_POLICY := PASSIVE
 
-.PHONY: demo test install benchmark clean mutants
+.PHONY: demo test test-fast install benchmark clean mutants
 
 install: $(STAMP)
 
@@ -21,6 +21,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The inner loop: everything but the long end-to-end runs marked `slow` (about two minutes on two cores).
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/groundtruth.py
