@@ -4,6 +4,10 @@ Every subcommand reports bad input as one ``error: ...`` line (exit status 2), n
 fault of the machine (a full disk, a folder it may not write, memory) is one line with exit status 1,
 and so is an unexpected failure, which names its type. ``--debug`` (anywhere on the line) or
 ``FLUIDMANIP_DEBUG=1`` shows the traceback instead.
+
+The arguments of every subcommand but ``train`` are generated from its options dataclass
+(:mod:`fluidmanip.command_options`, through :mod:`fluidmanip.cli_args`): each takes ``--config FILE.yaml``,
+flags override the file, and a command that writes outputs saves the resolved options beside them.
 """
 
 from __future__ import annotations
@@ -18,42 +22,12 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from fluidmanip import command_options as opts  # noqa: E402
+from fluidmanip.cli_args import add_arguments, resolve, write_resolved  # noqa: E402
 from fluidmanip.errors import ConfigError, FluidmanipError, NoSpaceError  # noqa: E402
 from fluidmanip.files import write_json  # noqa: E402
 
 DEBUG_ENV = "FLUIDMANIP_DEBUG"
-
-
-def _shard(text: str) -> tuple[int, int]:
-    try:
-        i, n = (int(x) for x in text.split("/"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--shard must look like 0/4, got {text!r}") from None
-    return i, n
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and value != float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
-    return value
-
-
-def _at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
-        return value
-
-    parse.__name__ = f"integer >= {low}"
-    return parse
 
 
 def _torch_device(name: str, flag: str = "--device"):
@@ -119,6 +93,7 @@ def cmd_generate(args) -> int:
     summary = generate(args.scene, args.episodes, args.seed, args.out, device=args.device, workers=args.workers,
                        shard=args.shard, params=_solver_params(args), frames=args.frames, progress=not args.quiet,
                        force=args.force, max_particles=args.max_particles)
+    write_resolved(args.options, args.out, "generate", folder=False)
     print(json.dumps(summary))
     if summary.get("merging"):
         print(f"warning: {args.out} was not written: {summary['merging']} holds the merge lock in "
@@ -174,6 +149,7 @@ def cmd_render(args) -> int:
                           f"0 .. {frames - 1}")
     written = render_episode_file(args.file, args.out, episode=args.episode, video=args.video, frames=args.frames,
                                   stride=args.stride)
+    write_resolved(args.options, args.out, "render", folder=True)
     for w in written:
         print(w)
     return 0
@@ -193,6 +169,7 @@ def cmd_export(args) -> int:
     for path in export(args.file, args.format, args.out, episodes=args.episodes, stride=args.stride, frames=args.frames,
                        predicted=args.predicted, split=args.split, radius=args.radius):
         print(path)
+    write_resolved(args.options, args.out, "export", folder=True)
     return 0
 
 
@@ -204,6 +181,7 @@ def cmd_import(args) -> int:
 
     summary = import_episodes(args.sources, args.scene, args.out, pattern=args.pattern, dt=args.dt, scale=args.scale,
                               up=args.up, spacing=args.spacing, frames=args.frames)
+    write_resolved(args.options, args.out, "import", folder=False)
     print(json.dumps(summary))
     return 0
 
@@ -212,6 +190,7 @@ def cmd_demo(args) -> int:
     from fluidmanip.demo import run_demo
 
     run_demo(Path(args.out), frames=args.frames, seed=args.seed, checkpoint=args.checkpoint, video=not args.no_video)
+    write_resolved(args.options, args.out, "demo", folder=True)
     return 0
 
 
@@ -275,6 +254,7 @@ def cmd_rollout(args) -> int:
     sim, ckpt = simulator_from_checkpoint(args.checkpoint, device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
                        episodes=args.episodes, frames=args.frames, progress=not args.quiet, stop_nonfinite=True)
+    write_resolved(args.options, args.out, "rollout", folder=False)
     print(out)
     return 0
 
@@ -295,6 +275,7 @@ def cmd_evaluate(args) -> int:
     out = args.out or Path(args.rollouts).parent
     references = reference_results(args.rollouts, out, device=args.device) if result["kind"] == "learned" else {}
     paths = write_report(result, out, Path(args.rollouts).stem, references)
+    write_resolved(args.options, Path(out) / Path(args.rollouts).stem, "evaluate", folder=False)
     print(markdown(result, references))
     for p in paths:
         print(p)
@@ -319,6 +300,7 @@ def _evaluate_suite(args) -> int:
     summary = suite.summarize(rollouts)
     summary = suite.with_earlier_rows(summary, out) if args.references_only else summary
     written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
+    write_resolved(args.options, out, "evaluate", folder=True)
     print(table1(summary, list(sets)))
     for w in written:
         print(w)
@@ -336,6 +318,7 @@ def cmd_benchmark_step(args) -> int:
     result = benchmark(models, args.sizes, args.latent, args.steps, args.device, args.repeats)
     if args.out:
         write_json(args.out, result)
+        write_resolved(args.options, args.out, "benchmark-step", folder=False)
     print(table(result))
     return 0
 
@@ -346,6 +329,7 @@ def cmd_benchmark_radii(args) -> int:
     result = radius_study(args.data, episodes=args.episodes)
     write_json(args.out / "radii.json", result)
     plot_radius_study(result, args.out / "radii.png")
+    write_resolved(args.options, args.out, "benchmark-radii", folder=True)
     for r, n in zip(result["r_l_spacings"], result["mean_liquid_neighbours"]):
         print(f"r_l = {r:.2f} s: {n:.1f} neighbours")
     return 0
@@ -363,6 +347,7 @@ def cmd_control_pour(args) -> int:
                            split_switch=not args.no_split_switch, return_rate=args.return_rate, max_rate=args.max_rate)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
                       video=not args.no_video, closed_loop=args.closed_loop)
+    write_resolved(args.options, args.out, "control-pour", folder=True)
     print(json.dumps(report, indent=1))
     return 0
 
@@ -381,6 +366,12 @@ def cmd_experiment(args) -> int:
     from fluidmanip.experiments import manipulation
 
     ckpts = _named_checkpoints(args.checkpoints)
+    result = _run_experiment(manipulation, ckpts, args)
+    write_resolved(args.options, args.out, f"experiment-{args.which}", folder=True)
+    return result
+
+
+def _run_experiment(manipulation, ckpts: dict[str, Path], args) -> int:
     if args.which == "two-jugs":
         if len(ckpts) != 1:
             raise FluidmanipError("two-jugs takes one checkpoint, e.g. --checkpoints full=fluidmanip/assets/demo_model.pt")
@@ -403,6 +394,7 @@ def cmd_report(args) -> int:
     if not args.root.is_dir():
         raise FluidmanipError(f"{args.root} is not a folder; give the folder the manipulation commands wrote into")
     print(manipulation_page(args.root, figure_runs=args.figure_runs))
+    write_resolved(args.options, args.root, "report", folder=True)
     return 0
 
 
@@ -432,205 +424,62 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser = add_with_debug
 
-    g = sub.add_parser("generate", help="simulate episodes with the PBF ground truth into an HDF5 file")
-    g.add_argument("--scene", required=True, help="scene family (see `fluidmanip scenes`) or a scene YAML file")
-    g.add_argument("--episodes", type=_at_least(1), default=1)
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--out", required=True, type=Path)
-    g.add_argument("--device", default="cpu", help="warp device: cpu or cuda")
-    g.add_argument("--workers", type=_at_least(1), default=1, help="episodes simulated in parallel processes")
-    g.add_argument("--shard", type=_shard, default=(0, 1), help="i/n: simulate only episodes with index %% n == i")
-    g.add_argument("--frames", type=_at_least(1), default=None, help="override the scene's frame count (415)")
-    g.add_argument("--spacing", type=_positive, default=None, help="particle lattice spacing in metres (default 0.006)")
-    g.add_argument("--force", action="store_true",
-                   help="start even when the estimated memory exceeds what this machine has available, "
-                        "or the estimated time is more than an hour")
-    g.add_argument("--max-particles", type=_at_least(1), default=500_000,
-                   help="refuse episodes with more particles than this (default 500000)")
-    g.add_argument("--solver-config", type=Path, default=None, help="YAML of PBFParams")
-    g.add_argument("--quiet", action="store_true", help="no progress bar")
-    g.set_defaults(func=cmd_generate)
+    def command(parent, name: str, options: type, func, **kw):
+        """A subcommand whose arguments are the fields of ``options`` (plus ``--config``)."""
+        parser = parent.add_parser(name, **kw)
+        add_arguments(parser, options)
+        parser.set_defaults(func=func, options_class=options, command_parser=parser)
+        return parser
 
-    i = sub.add_parser("inspect", help="summarise and validate an episode file")
-    i.add_argument("file", type=Path)
-    i.add_argument("--fast", action="store_true", help="skip reading all values (NaN / quaternion checks)")
-    i.set_defaults(func=cmd_inspect)
-
-    m = sub.add_parser("meshes", help="list the mesh catalog")
-    m.set_defaults(func=cmd_meshes)
-    s = sub.add_parser("scenes", help="list the scene families")
-    s.set_defaults(func=cmd_scenes)
-
-    r = sub.add_parser("render", help="render an episode of a file to PNG snapshots (and an mp4)")
-    r.add_argument("file", type=Path)
-    r.add_argument("--out", type=Path, default=Path("render-out"))
-    r.add_argument("--episode", type=int, default=0, help="episode position in the file")
-    r.add_argument("--video", action="store_true")
-    r.add_argument("--frames", type=int, nargs="*", default=None, help="snapshot frames (default: 5 evenly spaced)")
-    r.add_argument("--stride", type=_at_least(1), default=2, help="video frame stride")
-    r.set_defaults(func=cmd_render)
-
-    vw = sub.add_parser("view", help="interactive 3D viewer in the browser (ground truth, or truth and prediction)")
-    vw.add_argument("file", type=Path, help="an episode file, or a rollout file (truth and prediction)")
-    vw.add_argument("--rollout", type=Path, default=None, help="a rollout file of FILE's episodes: shows its predictions")
-    vw.add_argument("--port", type=int, default=8080)
-    vw.add_argument("--host", default="127.0.0.1", help="address to serve on (default: this machine only)")
-    vw.add_argument("--episode", type=int, default=0, help="episode position in the file shown first")
-    vw.add_argument("--frame", type=int, default=0, help="frame shown first")
-    vw.add_argument("--layout", choices=["side-by-side", "overlay"], default="side-by-side",
-                    help="with predictions: truth and prediction side by side or in one place")
-    vw.add_argument("--screenshot", type=Path, default=None,
-                    help="write a PNG of the page from headless Chromium and exit (needs chromium and playwright)")
-    vw.add_argument("--size", default="1280x800", help="--screenshot: window size WIDTHxHEIGHT in pixels")
-    vw.set_defaults(func=cmd_view)
-
-    ex = sub.add_parser("export", help="write episodes as VTK, PLY, npz or a LagrangeBench / GNS dataset")
-    ex.add_argument("file", type=Path, help="an episode or rollout file")
-    ex.add_argument("--format", required=True, choices=["vtk", "ply", "npz", "lagrangebench"])
-    ex.add_argument("--out", required=True, type=Path, help="output folder")
-    ex.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
-    ex.add_argument("--stride", type=int, default=1, help="write every STRIDE-th frame")
-    ex.add_argument("--frames", type=int, default=None, help="only the first FRAMES frames")
-    ex.add_argument("--predicted", action="store_true", help="rollout files: export the predictions, not the truth")
-    ex.add_argument("--split", default="train", choices=["train", "valid", "test"], help="lagrangebench: the split written")
-    ex.add_argument("--radius", type=float, default=None,
-                    help="lagrangebench: default_connectivity_radius in metres (default 1.8 spacings)")
-    ex.set_defaults(func=cmd_export)
-
-    im = sub.add_parser("import", help="another solver's per-frame particle files (PLY / VTK) into an episode file")
-    im.add_argument("sources", type=Path, nargs="+", help="folders of per-frame files, one episode each "
-                    "(a SPlisHSPlasH output folder works: its vtk/ subfolder is read)")
-    im.add_argument("--scene", required=True, type=Path, help="scene YAML with the objects, their meshes and motions")
-    im.add_argument("--out", required=True, type=Path)
-    im.add_argument("--pattern", default=None, help="glob picking one series of files, e.g. 'ParticleData_Fluid_*.vtk'")
-    im.add_argument("--dt", type=float, default=None, help="seconds between the files' frames (default: the scene's dt)")
-    im.add_argument("--scale", type=float, default=1.0, help="multiply positions into metres (0.001 for millimetres)")
-    im.add_argument("--up", choices=["z", "y"], default="z", help="the solver's up axis (SPlisHSPlasH: y)")
-    im.add_argument("--spacing", type=float, default=None,
-                    help="particle spacing in metres (default: median nearest-neighbour distance of frame 0)")
-    im.add_argument("--frames", type=int, default=None, help="import only the first FRAMES frames")
-    im.set_defaults(func=cmd_import)
+    command(sub, "generate", opts.GenerateOptions, cmd_generate,
+            help="simulate episodes with the PBF ground truth into an HDF5 file")
+    command(sub, "inspect", opts.InspectOptions, cmd_inspect, help="summarise and validate an episode file")
+    command(sub, "meshes", opts.NoOptions, cmd_meshes, help="list the mesh catalog")
+    command(sub, "scenes", opts.NoOptions, cmd_scenes, help="list the scene families")
+    command(sub, "render", opts.RenderOptions, cmd_render,
+            help="render an episode of a file to PNG snapshots (and an mp4)")
+    command(sub, "view", opts.ViewOptions, cmd_view,
+            help="interactive 3D viewer in the browser (ground truth, or truth and prediction)")
+    command(sub, "export", opts.ExportOptions, cmd_export,
+            help="write episodes as VTK, PLY, npz or a LagrangeBench / GNS dataset")
+    command(sub, "import", opts.ImportOptions, cmd_import,
+            help="another solver's per-frame particle files (PLY / VTK) into an episode file")
 
     t = sub.add_parser("train", help="train a learned simulator (one process, or several through torchrun)")
     t.add_argument("--config", required=True, type=Path, help="YAML of TrainConfig (fluidmanip/training/train_config.py)")
     t.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="replace a config entry, e.g. --set model=gns --set out=runs/small/gns (repeatable)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    t.add_argument("--nproc-per-node", type=_at_least(1), default=1, help="processes (GPUs) per node, launched with torchrun")
-    t.add_argument("--nnodes", type=_at_least(1), default=1)
-    t.add_argument("--node-rank", type=_at_least(0), default=0)
+    t.add_argument("--nproc-per-node", type=opts.at_least(1), default=1, help="processes (GPUs) per node, launched with torchrun")
+    t.add_argument("--nnodes", type=opts.at_least(1), default=1)
+    t.add_argument("--node-rank", type=opts.at_least(0), default=0)
     t.add_argument("--master-addr", default="127.0.0.1")
     t.add_argument("--master-port", type=int, default=29500)
-    t.add_argument("--stop-after", type=_at_least(1), default=None, help="end this run after N total steps (resume later)")
+    t.add_argument("--stop-after", type=opts.at_least(1), default=None, help="end this run after N total steps (resume later)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)
 
-    ro = sub.add_parser("rollout", help="roll a checkpoint out on the episodes of a file")
-    ro.add_argument("--checkpoint", required=True, type=Path)
-    ro.add_argument("--data", required=True, type=Path)
-    ro.add_argument("--out", required=True, type=Path)
-    ro.add_argument("--episodes", type=int, nargs="*", default=None, help="episode positions (default: all)")
-    ro.add_argument("--frames", type=int, default=None, help="limit the rollout length (at least 7)")
-    ro.add_argument("--device", default="cpu")
-    ro.add_argument("--project-crossings", action=argparse.BooleanOptionalAction, default=None,
-                    help="undo particles' crossings of object surfaces after every step (against tunnelling); "
-                         "default: as the checkpoint was trained")
-    ro.add_argument("--quiet", action="store_true")
-    ro.set_defaults(func=cmd_rollout)
-
-    ev = sub.add_parser("evaluate", help="Chamfer, MSE and leaks of a rollout file, or a whole suite (JSON, markdown, PNG)")
-    ev.add_argument("rollouts", type=Path, nargs="?", default=None)
-    ev.add_argument("--out", type=Path, default=None, help="report folder (default: next to the rollout file)")
-    ev.add_argument("--no-leaks", action="store_true", help="skip the (slower) leak count")
-    ev.add_argument("--suite", default=None, help="run a suite instead (paper): test sets, rollouts, Table 1, figures")
-    ev.add_argument("--models", default=None, help="comma-separated model labels, e.g. full,ablated,gns,mgn,mgn_star")
-    ev.add_argument("--checkpoints", default=None, help="comma-separated checkpoints, one per model")
-    ev.add_argument("--data-dir", type=Path, default=Path("data/suite"), help="where the suite's test sets live")
-    ev.add_argument("--episodes", type=_at_least(1), default=10, help="episodes per test set (paper: 120)")
-    ev.add_argument("--sets", default=None, help="suite: comma-separated test-set names to run (default: all), e.g. Rotation,Wine-Beaker")
-    ev.add_argument("--seed", type=int, default=2, help="test-set seed (training sets use 1)")
-    ev.add_argument("--frames", type=_at_least(1), default=None, help="frames per episode (default 415)")
-    ev.add_argument("--rollout-frames", type=int, default=None,
-                    help="suite: roll out only the first N frames of each test episode (default: all)")
-    ev.add_argument("--workers", type=_at_least(1), default=1)
-    ev.add_argument("--device", default="cpu")
-    ev.add_argument("--videos", action="store_true", help="also write a ground truth | models mp4 of each snapshot set")
-    ev.add_argument("--project-crossings", action="store_true",
-                    help="suite rollouts with the crossing projection on for every model")
-    ev.add_argument("--references-only", action="store_true",
-                    help="suite: no models; add the trivial predictors and the chaos floor beside OUT/results.json's learned rows")
-    ev.add_argument("--only-rollouts", action="store_true",
-                    help="write the missing rollouts and stop (run several at once on disjoint --models, then report)")
-    ev.set_defaults(func=cmd_evaluate)
+    command(sub, "rollout", opts.RolloutOptions, cmd_rollout, help="roll a checkpoint out on the episodes of a file")
+    command(sub, "evaluate", opts.EvaluateOptions, cmd_evaluate,
+            help="Chamfer, MSE and leaks of a rollout file, or a whole suite (JSON, markdown, PNG)")
 
     b = sub.add_parser("benchmark", help="timing benchmarks")
     bsub = b.add_subparsers(dest="what", required=True)
-    bs = bsub.add_parser("step", help="ms per learned step (graph + network) and peak memory vs particle count")
-    bs.add_argument("--models", default="full,ablated", help="comma-separated registry names")
-    bs.add_argument("--sizes", type=_at_least(1), nargs="*", default=[1000, 2000, 4000, 8000, 16000])
-    bs.add_argument("--latent", type=_at_least(1), default=128)
-    bs.add_argument("--steps", type=_at_least(1), default=10, help="processor blocks")
-    bs.add_argument("--repeats", type=_at_least(1), default=3)
-    bs.add_argument("--device", default="cpu")
-    bs.add_argument("--out", type=Path, default=None, help="JSON output file")
-    bs.set_defaults(func=cmd_benchmark_step)
-
-    br = bsub.add_parser("radii", help="connectivity against r_l and r_ol (the paper's Figure 10)")
-    br.add_argument("data", type=Path)
-    br.add_argument("--out", type=Path, default=Path("results/radii"))
-    br.add_argument("--episodes", type=_at_least(1), default=3)
-    br.set_defaults(func=cmd_benchmark_radii)
+    command(bsub, "step", opts.BenchmarkStepOptions, cmd_benchmark_step,
+            help="ms per learned step (graph + network) and peak memory vs particle count")
+    command(bsub, "radii", opts.BenchmarkRadiiOptions, cmd_benchmark_radii,
+            help="connectivity against r_l and r_ol (the paper's Figure 10)")
 
     c = sub.add_parser("control", help="control through the learned model")
     csub = c.add_subparsers(dest="task", required=True)
-    cp = csub.add_parser("pour", help="MPC pouring to a target fill level, replayed in the ground truth")
-    cp.add_argument("--target", type=float, required=True, help="fill level, fraction of the cup's volume")
-    cp.add_argument("--checkpoint", type=Path, required=True)
-    cp.add_argument("--out", type=Path, default=Path("results/pour"))
-    cp.add_argument("--frames", type=_at_least(1), default=300)
-    cp.add_argument("--horizon", type=_at_least(1), default=30)
-    cp.add_argument("--replan", type=_at_least(1), default=5)
-    cp.add_argument("--iterations", type=_at_least(1), default=8)
-    cp.add_argument("--seed", type=int, default=0)
-    cp.add_argument("--outflow-horizon", type=int, default=20,
-                    help="frames the predicted return-upright rollout runs on once the jug is upright")
-    cp.add_argument("--tilt-weight", type=float, default=0.01, help="stage-1 tilt-progress weight (0: the paper's cost)")
-    cp.add_argument("--gain-window", type=int, default=3,
-                    help="closed loop: segments pooled for the measured / forecast flow gain (0: all)")
-    cp.add_argument("--gain-max", type=float, default=5.0, help="closed loop: upper clip of that gain")
-    cp.add_argument("--no-split-switch", action="store_true",
-                    help="switch stages only at replanning frames (default: also inside a segment, where the growing forecast reaches the target)")
-    cp.add_argument("--max-rate", type=float, default=0.02, help="tilt-rate limit, rad/frame (stage 1; stage 2 too unless --return-rate)")
-    cp.add_argument("--return-rate", type=float, default=None, help="stage-2 tilt-rate limit, rad/frame (default: the stage-1 limit)")
-    cp.add_argument("--closed-loop", action="store_true",
-                    help="apply each plan to the ground truth and replan from its state (default: the paper's open loop)")
-    cp.add_argument("--paper-switch", action="store_true", help="switch stages on the measured fill (the paper's rule)")
-    cp.add_argument("--no-video", action="store_true")
-    cp.set_defaults(func=cmd_control_pour)
+    command(csub, "pour", opts.ControlPourOptions, cmd_control_pour,
+            help="MPC pouring to a target fill level, replayed in the ground truth")
 
-    rp = sub.add_parser("report", help="assemble a results page from result files")
-    rp.add_argument("which", choices=["manipulation"])
-    rp.add_argument("--root", type=Path, default=Path("results/manipulation"))
-    rp.add_argument("--figure-runs", default="*", help="glob over ROOT/pour/ run folders drawn in the trajectory figure")
-    rp.set_defaults(func=cmd_report)
-
-    x = sub.add_parser("experiment", help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")
-    x.add_argument("which", choices=["cement-mixer", "tunnelling", "two-jugs"])
-    x.add_argument("--project-crossings", action="store_true", help="cement-mixer: roll every model out with the crossing projection")
-    x.add_argument("--checkpoints", required=True, help="name=path pairs, e.g. paper=runs/full/checkpoint.pt,ours=runs/sv/checkpoint.pt")
-    x.add_argument("--out", type=Path, default=Path("results/experiments"))
-    x.add_argument("--episodes", type=_at_least(1), default=2)
-    x.add_argument("--frames", type=_at_least(1), default=None)
-    x.add_argument("--speeds", type=float, nargs="*", default=[1.0, 2.0, 4.0, 8.0], help="tilt speeds, multiples of training")
-    x.set_defaults(func=cmd_experiment)
-
-    d = sub.add_parser("demo", help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
-    d.add_argument("--out", default="demo-out")
-    d.add_argument("--frames", type=_at_least(1), default=240)
-    d.add_argument("--seed", type=int, default=7)
-    d.add_argument("--checkpoint", type=Path, default=None, help="a model checkpoint (default: the shipped demo model)")
-    d.add_argument("--no-video", action="store_true")
-    d.set_defaults(func=cmd_demo)
+    command(sub, "report", opts.ReportOptions, cmd_report, help="assemble a results page from result files")
+    command(sub, "experiment", opts.ExperimentOptions, cmd_experiment,
+            help="the paper's failure cases measured (cement mixer, tunnelling); two jugs vs each alone")
+    command(sub, "demo", opts.DemoOptions, cmd_demo,
+            help="a held-out pour: ground truth vs the shipped learned model, to ./demo-out")
     return p
 
 
@@ -666,12 +515,19 @@ def _exit_now(code: int) -> None:
     os._exit(code)
 
 
+def _run(args) -> int:
+    """Resolve the command's options (defaults, ``--config``, flags) onto ``args``, then run it."""
+    if getattr(args, "options_class", None) is not None:
+        args.options = resolve(args.command_parser, args.options_class, args)
+    return args.func(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if _debug(args):
-        return args.func(args)
+        return _run(args)
     try:
-        return args.func(args)
+        return _run(args)
     except NoSpaceError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         if argv is None:
