@@ -81,9 +81,22 @@ def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
                         "--no-video"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads((tmp_path / "pour" / "report.json").read_text())
-    assert 0.0 <= report["fill_ground_truth"] <= 1.0 and 0.0 <= report["fill_model"] <= 1.0
     data = np.load(tmp_path / "pour" / "controls.npz")
     assert data["jug_poses"].shape == (7, 7) and (tmp_path / "pour" / "fill.png").exists()
+    assert data["fill_model"].shape == data["fill_ground_truth"].shape == data["angles"].shape[:1] == (7,)
+    # The report's fills are the last frames of the curves. Both start from the same frame 0, the liquid in the jug;
+    # in 6 frames of tilting from upright (at most the rate limit per frame) no liquid reaches the cup in the ground truth.
+    assert report["fill_model"] == float(data["fill_model"][-1]) and report["fill_ground_truth"] == float(data["fill_ground_truth"][-1])
+    assert report["target"] == 0.3 and report["frames"] == 6 and not report["closed_loop"]
+    np.testing.assert_array_equal(data["fill_ground_truth"], 0.0)
+    assert data["fill_model"][0] == 0.0
+    assert np.all(np.abs(np.diff(data["angles"])) <= report["settings"]["max_rate"] + 1e-9)
+    q = data["jug_poses"][:, 3:]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+    # The replayed scene moves the jug along the planned poses (after the H copies of its first pose).
+    scene = json.loads((tmp_path / "pour" / "scene.json").read_text())
+    (jug,) = [o for o in scene["objects"] if (o.get("motion") or {}).get("type") == "trajectory"]
+    np.testing.assert_allclose(np.asarray(jug["motion"]["poses"])[-7:], data["jug_poses"], atol=1e-9)
     # Closed loop with the calibration and return options, as in docs/protocols.md.
     r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "control", "pour", "--target", "0.3", "--checkpoint", str(ck),
                         "--out", str(tmp_path / "closed"), "--frames", "4", "--horizon", "3", "--replan", "2", "--iterations", "1",
