@@ -40,8 +40,10 @@ def test_listings():
         assert name in scenes
 
 
-def test_scene_listing_in_process(capsys):
-    """The fast loop's listing check: `fluidmanip scenes` run in this process (the meshes listing loads every mesh)."""
+def test_scene_listing_in_process(capsys, tmp_path, monkeypatch):
+    """The fast loop's listing and unknown-scene checks, run in this process (the meshes listing loads every mesh)."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("FLUIDMANIP_DEBUG", raising=False)  # a traceback instead of the line otherwise
     from fluidmanip.cli import main
 
     assert main(["scenes"]) == 0
@@ -49,9 +51,16 @@ def test_scene_listing_in_process(capsys):
     for name in ("translation", "rotation", "fullbody", "stirring", "scooping", "teapot", "cement_mixer", "two_jugs"):
         assert name in scenes
 
+    # An unknown family is one line naming it, exit status 2, and nothing written.
+    assert main(["generate", "--scene", "nonsense", "--out", "never.h5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "unknown scene 'nonsense'" in err and err.count("\n") == 1, err
+    assert not Path("never.h5").exists()
+
 
 @pytest.mark.parametrize("args, message", [
-    (["generate", "--scene", "nonsense", "--out", "x.h5"], "unknown scene 'nonsense'"),
+    pytest.param(["generate", "--scene", "nonsense", "--out", "x.h5"], "unknown scene 'nonsense'",
+                 marks=pytest.mark.slow),  # ~4 s: loads the scene catalog (checked in-process below)
     (["generate", "--scene", "missing.yaml", "--out", "x.h5"], "does not exist"),
     (["inspect", "missing.h5"], "does not exist"),
     pytest.param(["rollout", "--checkpoint", "none.pt", "--data", "x.h5", "--out", "y.h5"], "does not exist",
