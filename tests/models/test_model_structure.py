@@ -80,18 +80,24 @@ def test_full_model_layout():
     assert m.node_sets == ["liquid", "object", "mesh"] and m.edge_sets == ["ll", "ol", "om", "mo"]
     for k, d in {**NODE_DIMS, **EDGE_DIMS}.items():
         enc = m.node_enc[k] if k in NODE_DIMS else m.edge_enc[k]
-        assert (enc.net[0].in_features, enc.net[-2].out_features) == (d, 4), k
+        assert _layout(enc.net) == [("linear", d, 4), "ReLU", ("linear", 4, 4), ("norm", 4)], k
         assert m.in_norm[k].mean.shape == (d,)
-    assert m.target.mean.shape == (3,) and _layout(m.decoder.net)[-1] == ("linear", 4, 3)  # no norm on the output
-    assert _layout(m.blocks[0]["liquid"].net)[0] == ("linear", 12, 4) and _layout(m.blocks[0]["mesh"].net)[0] == ("linear", 8, 4)
-    assert isinstance(m.blocks[0]["ll"], EdgeMLP) and m.blocks[0]["ll"].split
+    assert m.target.mean.shape == (3,)
+    assert _layout(m.decoder.net) == [("linear", 4, 4), "ReLU", ("linear", 4, 3)]  # no norm on the output
+    hidden = ["ReLU", ("linear", 4, 4), ("norm", 4)]
+    assert _layout(m.blocks[0]["liquid"].net) == [("linear", 12, 4)] + hidden  # [v_l, sum of ll, sum of ol]
+    assert _layout(m.blocks[0]["mesh"].net) == _layout(m.blocks[1]["object"].net) == [("linear", 8, 4)] + hidden
+    for blk in m.blocks:
+        for k in set(blk.keys()) & {"ll", "ol", "om", "mo"}:
+            assert isinstance(blk[k], EdgeMLP) and blk[k].split is True
+            assert (blk[k].first.in_features, blk[k].first.out_features) == (12, 4) and _layout(blk[k].rest) == hidden
     # Other feature widths, and no mesh nodes (the Ablated model): no mesh or object updates at all.
     w = FullModel(latent=4, steps=3, layers=1, mesh_nodes=False, ol_dim=11, liquid_dim=12, ll_dim=7, split_first_layer=False)
     assert _parts(w) == [{"ll", "ol", "liquid"}] * 3 and not w.mesh_nodes and not w.update_objects
     assert w.node_sets == ["liquid", "object"] and w.edge_sets == ["ll", "ol"]
     assert [w.node_enc[k].net[0].in_features for k in ("liquid", "object")] == [12, NODE_DIMS["object"]]
     assert [w.edge_enc[k].net[0].in_features for k in ("ll", "ol")] == [7, 11]
-    assert not w.blocks[0]["ll"].split
+    assert w.blocks[0]["ll"].split is False and w.blocks[2]["ol"].split is False
     # Mesh nodes without object updates: mesh updates where they reach the liquid, no object updates.
     assert _parts(FullModel(latent=4, steps=3, layers=1, update_objects=False)) == [
         {"ll", "ol", "om", "liquid", "mesh"}, {"ll", "ol", "liquid"}, {"ll", "ol", "liquid"}]
@@ -110,3 +116,53 @@ def test_full_model_defaults_are_the_papers():
                                                  ("linear", 128, 128), ("norm", 128)]
     assert m.edge_enc["ol"].net[0].in_features == 8 and m.edge_enc["ll"].net[0].in_features == 4
     assert m.blocks[0]["ll"].split and m.blocks[0]["ll"].first.out_features == 128
+
+
+def _forward_by_hand(m: FullModel, g) -> torch.Tensor:
+    """Encode, then per block: each edge set's MLP on [e, v_recv, v_send] (concatenated), the node updates on their
+    latents and the sums of their incoming messages, residual updates of nodes and edges (eqs. 2-8); decode."""
+    v = {k: m.node_enc[k](m.in_norm[k](g.nodes[k])) for k in m.node_sets}
+    e = {k: m.edge_enc[k](m.in_norm[k](g.edges[k][2])) for k in m.edge_sets}
+    for blk in m.blocks:
+        msg = {}
+        for k in m.edge_sets:
+            if k in blk:
+                recv, send, _ = g.edges[k]
+                rset, sset = g.ends[k]
+                msg[k] = blk[k].rest(blk[k].first(torch.cat([e[k], v[rset][recv], v[sset][send]], -1)))
+
+        def incoming(k, nset):
+            return torch.zeros(v[nset].shape[0], msg[k].shape[1]).index_add(0, g.edges[k][0], msg[k])
+
+        new = {"liquid": v["liquid"] + blk["liquid"](torch.cat([v["liquid"], incoming("ll", "liquid"), incoming("ol", "liquid")], -1))}
+        for nset, eset in (("mesh", "om"), ("object", "mo")):
+            if nset in blk:
+                new[nset] = v[nset] + blk[nset](torch.cat([v[nset], incoming(eset, nset)], -1))
+        v = {**v, **new}
+        e = {**e, **{k: e[k] + msg[k] for k in msg}}
+    return m.decoder(v["liquid"])
+
+
+def test_forward_is_the_message_passing_by_hand():
+    """Three blocks (mesh, object and liquid updates in the first, object and liquid in the second, liquid only in
+    the last), normalizers with statistics of their own: the model's output is the hand-written message passing."""
+    import numpy as np
+    import trimesh
+
+    from fluidmanip.geometry import pose as P
+    from fluidmanip.graph.build import SceneMeshes, build_graph
+
+    box = trimesh.creation.box([0.04, 0.04, 0.04])
+    meshes = SceneMeshes.from_arrays([(box.vertices, box.faces)], [True])
+    rng = np.random.default_rng(0)
+    x = torch.tensor(rng.uniform([-0.03, -0.03, 0.018], [0.03, 0.03, 0.04], (40, 3)), dtype=torch.float32)
+    hist = torch.stack([x + 0.001 * t * torch.tensor([1.0, -0.5, 0.2]) for t in range(6)])
+    poses = torch.tensor(np.stack([P.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
+    g = build_graph(hist, poses, meshes, 0.009, 0.0144)
+    assert all(g.edges[k][0].numel() > 0 for k in ("ll", "ol", "om", "mo"))
+    torch.manual_seed(0)
+    m = FullModel(latent=8, steps=3, layers=1)
+    with torch.no_grad():
+        for norm in m.in_norm.values():
+            norm.set(torch.randn_like(norm.mean) * 0.01, torch.rand_like(norm.std) * 0.01 + 0.001)
+    torch.testing.assert_close(m(g), _forward_by_hand(m, g), atol=1e-5, rtol=1e-5)
