@@ -1,0 +1,157 @@
+"""The learned simulator's contract on hand-made cases: the state it starts from and steps to, the graph its settings
+ask for, given gravity, the crossing projection, and the history it makes up for a scene with velocities."""
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from fluidmanip.geometry import pose as P
+from fluidmanip.graph.build import HISTORY, SceneMeshes, build_graph
+from fluidmanip.models.mlp import Normalizer
+from fluidmanip.simulator import GraphSettings, LearnedSimulator, advance, gravity_tensor, make_graph, prepare_meshes
+
+S = GraphSettings(0.009, 0.0144)
+
+
+class Coast(torch.nn.Module):
+    """Zero acceleration, given normalized by statistics of its own (the simulator de-normalizes it); ``dtype`` sets
+    the simulator's precision."""
+
+    def __init__(self, dtype=torch.float32):
+        super().__init__()
+        self.target = Normalizer(3)
+        self.target.set(torch.tensor([1e-4, -2e-4, 3e-4]), torch.tensor([1e-3, 2e-3, 3e-3]))
+        self.w = torch.nn.Parameter(torch.zeros((), dtype=dtype))
+
+    def forward(self, g):
+        return self.target(torch.zeros((g.num_liquid, 3))) + 0.0 * self.w
+
+
+def _wall():
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    return [(wall.vertices, wall.faces)]
+
+
+def _history(n=4, seed=0):
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(0.05, 0.08, (n, 3))
+    v = rng.normal(scale=1e-3, size=(n, 3))
+    a = rng.normal(scale=1e-4, size=(n, 3))
+    t = np.arange(HISTORY + 1)[:, None, None]
+    return x0 + t * v + 0.5 * t * t * a  # [H + 1, N, 3]
+
+
+def _poses(q=1, frames=HISTORY):
+    return np.stack([np.stack([P.make_pose([0.001 * t, 0.0, 0.0])] * q) for t in range(frames)])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_init_from_and_step(dtype):
+    sim = LearnedSimulator(Coast(dtype), S)
+    sim.set_meshes(_wall(), [True])
+    x, u = _history(), _poses()
+    state = sim.init_from(x, u)
+    assert state.frame == 0 and sim.init_from(x, u, 7).frame == 7
+    assert state.history.dtype == dtype and state.pose_history.dtype == dtype
+    np.testing.assert_allclose(state.positions.numpy(), x[-1], rtol=1e-6)
+    np.testing.assert_allclose(state.velocities.numpy(), x[-1] - x[-2], rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(state.poses.numpy(), u[-1], atol=1e-7)
+    assert torch.equal(state.history, torch.as_tensor(x, dtype=dtype)) and torch.equal(state.pose_history, torch.as_tensor(u, dtype=dtype))
+    control = P.make_pose([0.02, 0.0, 0.0])[None]
+    with torch.no_grad():
+        nxt = sim.step(state, control)
+        after = sim.step(nxt, control)
+    coast = 2 * x[-1] - x[-2]  # zero acceleration: the last velocity kept
+    np.testing.assert_allclose(nxt.positions.numpy(), coast, rtol=1e-5)
+    np.testing.assert_allclose(nxt.velocities.numpy(), coast - x[-1], rtol=1e-3, atol=1e-8)
+    np.testing.assert_allclose(nxt.poses.numpy(), control, atol=1e-7)
+    assert nxt.frame == 1 and nxt.history.shape == (HISTORY + 1, 4, 3) and nxt.pose_history.shape == (HISTORY, 1, 7)
+    np.testing.assert_allclose(nxt.history[:-1].numpy(), x[1:], rtol=1e-6)
+    np.testing.assert_allclose(nxt.pose_history[-1].numpy(), control, atol=1e-7)
+    np.testing.assert_allclose(nxt.pose_history[:-1].numpy(), u[1:], atol=1e-7)
+    assert after.frame == 2
+    with pytest.raises(ValueError, match=r"controls must have shape \(1, 7\), got \(2, 7\)"):
+        sim.step(state, np.concatenate([control, control]))
+
+
+def test_settings_choose_the_graph():
+    meshes = SceneMeshes.from_arrays(_wall(), [True], dtype=torch.float64)
+    x = torch.tensor(_history()) + torch.tensor([-0.065, 0.0, 0.0])  # within reach of the wall
+    u = torch.tensor(_poses(frames=HISTORY + 1))
+    ours = make_graph(S, x, u, meshes)
+    assert ours.nodes["mesh"].shape[0] == 8 and ours.edges["om"][0].numel() == 8
+    ablated = make_graph(GraphSettings(0.009, 0.0144, mesh_nodes=False), x, u, meshes)
+    assert ablated.nodes["mesh"].shape[0] == 0
+    full = GraphSettings(0.009, 0.0144, surface_velocity=True, signed_walls=True, contact_growth=True, density_rest=10.0,
+                         gravity=(0.0, 0.0, -0.001), invariant=True)
+    g = make_graph(full, x, u, meshes)
+    ref = build_graph(x, u, meshes, 0.009, 0.0144, True, True, True, True, torch.tensor([0.0, 0.0, -0.001], dtype=torch.float64),
+                      10.0, True)
+    for k in ref.nodes:
+        torch.testing.assert_close(g.nodes[k], ref.nodes[k])
+    for k in ref.edges:
+        for a, b in zip(g.edges[k], ref.edges[k]):
+            torch.testing.assert_close(a, b)
+    assert g.edges["ol"][2].shape[1] == 12 and g.nodes["liquid"].shape[1] == 3 * (HISTORY - 1) + 1
+    from fluidmanip.graph.baseline import build_baseline_graph
+
+    base = GraphSettings(0.009, 0.012, kind="baseline", mesh_edges=True)
+    b, ref = make_graph(base, x, u, meshes), build_baseline_graph(x, u, meshes, 0.009, 0.012, True)
+    assert set(b.edges) == set(ref.edges) and "mm" in b.edges and b.ends == ref.ends
+    for k in ref.edges:
+        for p, q in zip(b.edges[k], ref.edges[k]):
+            torch.testing.assert_close(p, q)
+    assert set(make_graph(GraphSettings(0.009, 0.012, kind="baseline"), x, u, meshes).edges) == set(ref.edges) - {"mm"}
+
+
+def test_gravity_is_given_in_the_settings_and_added_to_the_prediction():
+    assert gravity_tensor(S, torch.zeros(1)) is None
+    g = gravity_tensor(GraphSettings(0.009, 0.0144, gravity=(0.0, 0.0, -0.002)), torch.zeros(1, dtype=torch.float64))
+    assert g.dtype == torch.float64 and g.tolist() == [0.0, 0.0, -0.002]
+    settings = GraphSettings(0.009, 0.0144, gravity=(0.0, 0.0, -0.002))
+    model = Coast(torch.float64)
+    meshes = SceneMeshes.from_arrays(_wall(), [True], dtype=torch.float64)
+    x = torch.tensor(_history())
+    u = torch.tensor(_poses())
+    hist, poses = advance(model, settings, meshes, x, u, u[-1])
+    torch.testing.assert_close(hist[-1], 2 * x[-1] - x[-2] + torch.tensor([0.0, 0.0, -0.002], dtype=torch.float64))
+    assert torch.equal(hist[:-1], x[1:]) and torch.equal(poses[:-1], u[1:]) and torch.equal(poses[-1], u[-1])
+
+
+def test_crossing_offset_turns_the_projection_on():
+    """A wall sweeping 5 cm in one step across a coasting particle: with an offset the step puts it back in front of
+    the wall's face (the slip form by default, the stop form with crossing_slip off); with none it tunnels."""
+    meshes = SceneMeshes.from_arrays(_wall(), [True], dtype=torch.float64)
+    x = torch.tensor([[0.01, 0.0, 0.0]], dtype=torch.float64).expand(HISTORY + 1, 1, 3).clone()
+    u = torch.tensor(np.stack([P.make_pose([-0.01, 0, 0])[None]] * HISTORY))
+    control = torch.tensor(P.make_pose([0.04, 0, 0])[None])
+    model = Coast(torch.float64)
+    free, _ = advance(model, S, meshes, x, u, control)
+    assert float(free[-1, 0, 0]) == pytest.approx(0.01)
+    for slip in (True, False):
+        settings = GraphSettings(0.009, 0.0144, crossing_offset=0.003, crossing_slip=slip)
+        fixed, _ = advance(model, settings, meshes, x, u, control)
+        assert float(fixed[-1, 0, 0]) == pytest.approx(0.04 + 0.002 + 0.003, abs=1e-9)
+
+
+def test_prepare_meshes_oversamples_only_for_baselines_that_ask():
+    meshes = SceneMeshes.from_arrays(_wall(), [True])
+    assert prepare_meshes(S, meshes) is meshes
+    more = prepare_meshes(GraphSettings(0.009, 0.0144, kind="baseline", oversample=3.0), meshes)
+    assert len(more.vertices[0]) > len(meshes.vertices[0])
+
+
+def test_init_makes_up_a_history_moving_at_the_scenes_velocities():
+    from fluidmanip.scenes.scene import Scene
+
+    x = np.array([[0.0, 0.0, 0.5], [0.1, 0.0, 0.5]], np.float32)
+    v = np.array([[1.0, 0.0, -0.5], [0.0, 0.3, 0.0]], np.float32)
+    poses = np.zeros((3, 0, 7))
+    sim = LearnedSimulator(Coast(torch.float64), S)
+    moving = sim.init(Scene("moving", (), poses, x, settle_frames=0, velocities=v))
+    back = np.arange(HISTORY, -1, -1)[:, None, None]
+    np.testing.assert_allclose(moving.history.numpy(), x[None] - back * v[None] * (1 / 60.0), rtol=1e-6)
+    resting = sim.init(Scene("resting", (), poses, x, settle_frames=0))
+    np.testing.assert_array_equal(resting.history.numpy(), np.broadcast_to(x, (HISTORY + 1, 2, 3)))
+    assert resting.frame == 0 and resting.pose_history.shape == (HISTORY, 0, 7)
