@@ -80,6 +80,12 @@ def test_both_simulators_settle_a_small_scene_to_the_same_frame_0():
     assert truth.shape == (3, len(pts), 3) and learned.shape == (2, len(pts), 3)
     np.testing.assert_array_equal(learned[0], truth[0])
     assert np.abs(truth[0] - pts).max() > 1e-3  # settling dropped the block onto the floor: the check has teeth
+    # Settled once outside (as fm.scene does), the ground truth runs bit for bit what it runs settling inside.
+    from fluidmanip.groundtruth.settling import settle
+
+    settled = settle(seeded)
+    assert settled.settle_frames == 0 and settled.velocities is not None
+    np.testing.assert_array_equal(fm.simulate(fm.GroundTruth(), settled), truth)
 
 
 def test_load_episodes(tiny_dataset):
