@@ -88,3 +88,25 @@ def test_one_step_error_script(tiny_dataset, tmp_path):
         assert np.isclose(row["mean_target"], 1e3 * np.linalg.norm(need.mean(0)), rtol=1e-3, atol=1e-6)
         assert row["wall_share"] > 0.0  # the sloshing box holds the liquid against its walls
     assert "| frame |" in r.stdout
+
+
+@pytest.mark.slow
+def test_model_table_script(tiny_dataset, tmp_path):
+    from fluidmanip.training.train import train
+    from learned_fixtures import small_config
+
+    ck = train(small_config(tiny_dataset, tmp_path / "m", steps=2, invariant_features=True, gravity_given=True),
+               progress=False).checkpoint
+    r = script("model_table.py", ck, "--sets", "Rotation", "--episodes", "1", "--frames", "14",
+               "--data-dir", tmp_path / "sets", "--out", tmp_path / "tab")
+    result = json.loads((tmp_path / "tab" / "table.json").read_text())
+    assert result["projection_offset_m"] > 0 and result["steps"] == 2
+    cells = result["sets"]["Rotation"]
+    assert set(cells) == {"raw", "projected"}
+    for c in cells.values():
+        assert c["frames"] == 14 and c["episodes"] == 1
+        assert c["ratio_to_carried"] == pytest.approx(c["carried_chamfer_mm"] / c["chamfer_mm"])
+        assert c["meets"]["chamfer_mm"] == (c["chamfer_mm"] <= 8.0) and c["meets"]["leaks"] == (c["leaks"] <= 0.01)
+    # The two modes are separate rollouts: the projection moves crossing particles, so the files differ.
+    assert cells["raw"]["chamfer_mm"] != cells["projected"]["chamfer_mm"]
+    assert "| Rotation | raw |" in r.stdout and "| Rotation | projected |" in r.stdout
