@@ -166,3 +166,24 @@ def test_forward_is_the_message_passing_by_hand():
         for norm in m.in_norm.values():
             norm.set(torch.randn_like(norm.mean) * 0.01, torch.rand_like(norm.std) * 0.01 + 0.001)
     torch.testing.assert_close(m(g), _forward_by_hand(m, g), atol=1e-5, rtol=1e-5)
+
+
+def test_normalizer_inputs_are_the_raw_features_behind_each_normalizer():
+    import numpy as np
+    import trimesh
+
+    from fluidmanip.geometry import pose as P
+    from fluidmanip.graph.build import SceneMeshes, build_graph
+
+    box = trimesh.creation.box([0.04, 0.04, 0.04])
+    meshes = SceneMeshes.from_arrays([(box.vertices, box.faces)], [True])
+    x = torch.tensor(np.random.default_rng(1).uniform([-0.03, -0.03, 0.018], [0.03, 0.03, 0.04], (30, 3)), dtype=torch.float32)
+    poses = torch.tensor(np.stack([P.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
+    g = build_graph(x.expand(6, 30, 3).clone(), poses, meshes, 0.009, 0.0144)
+    m = FullModel(latent=4, steps=3, layers=1)
+    raw = m.normalizer_inputs(g)
+    assert set(raw) == set(m.in_norm) == {"liquid", "object", "mesh", "ll", "ol", "om", "mo"}
+    for k in ("liquid", "object", "mesh"):
+        assert raw[k] is g.nodes[k]
+    for k in ("ll", "ol", "om", "mo"):
+        assert raw[k] is g.edges[k][2]
