@@ -164,6 +164,8 @@ def test_episode_choices_are_checked(episode, tiny_dataset, tmp_path):
 
 @pytest.mark.parametrize("breaker, message", [
     (lambda g: g.__delitem__("predicted"), "lacks positions, poses or predicted"),
+    (lambda g: g.__delitem__("poses"), "lacks positions, poses or predicted"),
+    (lambda g: g["positions"].__setitem__((4, 1, 2), np.nan), "non-finite positions (first at frame 4)"),
     (lambda g: (g.__delitem__("predicted"), g.create_dataset("predicted", data=np.zeros((12, 3, 3), np.float32))), "predicts (12, 3, 3) but records"),
     (lambda g: g["predicted"].__setitem__((9, 0, 0), np.nan), "non-finite predicted (first at frame 9)"),
     (lambda g: g["poses"].__setitem__((3, 0, 0), np.inf), "non-finite poses (first at frame 3)"),
@@ -179,8 +181,62 @@ def test_rollout_files_that_cannot_be_scored(episode, tiny_dataset, tmp_path, br
 
 def test_a_rollout_too_short_to_predict_anything_cannot_be_scored(episode, tiny_dataset, tmp_path):
     out = rollout_file(_sim(episode), tiny_dataset, tmp_path / "r.h5", frames=6, episodes=[0], progress=False)
-    with pytest.raises(DataError, match="has 6 frames, none predicted"):
+    with pytest.raises(DataError, match=r"has 6 frames, none predicted \(the first 6 are copied\); roll out at least 7"):
+        check_rollout_file(out)
+    with h5py.File(out, "a") as f:
+        for g in f["episodes"].values():
+            g.attrs["complete"] = False
+    with pytest.raises(DataError, match="holds no complete episode; nothing to evaluate"):
         check_rollout_file(out)
     check_rollout_file(rollout_file(_sim(episode), tiny_dataset, tmp_path / "s.h5", frames=7, episodes=[0], progress=False))
     with pytest.raises(DataError):
         check_rollout_file(tiny_dataset)  # an episode file is no rollout file
+
+
+def test_rollout_file_hands_the_simulator_each_episodes_objects_and_its_options(episode, tiny_dataset, tmp_path):
+    """The meshes with their kinematic and floor flags go to the simulator; checkpoint and model name default to
+    empty; the checkpoint is never overwritten; stop_nonfinite and frames reach both kinds of run."""
+    sim = _sim(episode)
+    sim.meshes = None
+    out = rollout_file(sim, tiny_dataset, tmp_path / "r.h5", frames=7, progress=False)
+    assert sim.meshes.kinematic.tolist() == [o.kinematic for o in episode.objects] == [False, True]
+    assert sim.meshes.planes.tolist() == [o.plane for o in episode.objects] == [True, False]
+    with open_rollouts(out) as f:
+        g = f["episodes"][sorted(f["episodes"])[0]]
+        assert g.attrs["model"] == "" and g.attrs["checkpoint"] == "" and g["predicted"].shape[0] == 7
+        np.testing.assert_allclose(f.attrs["gravity"], tiny_gravity(tiny_dataset))
+    ck = tmp_path / "ck.pt"
+    ck.write_bytes(b"weights")
+    with pytest.raises(DataError, match="is the --checkpoint file"):
+        rollout_file(sim, tiny_dataset, ck, checkpoint=str(ck), progress=False)
+    assert ck.read_bytes() == b"weights"
+    forced = rollout_file(sim, tiny_dataset, tmp_path / "f.h5", frames=8, teacher_forced=True, progress=False)
+    with open_rollouts(forced) as f:
+        assert all(g["predicted"].shape[0] == 8 for g in f["episodes"].values())
+    for teacher_forced in (False, True):
+        blow = _sim(episode, Coast(blow_up_after=1))
+        kept = rollout_file(blow, tiny_dataset, tmp_path / f"nan-{teacher_forced}.h5", teacher_forced=teacher_forced,
+                            progress=False)  # by default the NaN are written, for a suite's tables to show
+        with open_rollouts(kept) as f:
+            assert np.isnan(f["episodes"][sorted(f["episodes"])[0]]["predicted"][()]).any()
+        target = tmp_path / f"stop-{teacher_forced}.h5"
+        with pytest.raises(NonFiniteError):
+            rollout_file(_sim(episode, Coast(blow_up_after=1)), tiny_dataset, target, teacher_forced=teacher_forced,
+                         progress=False, stop_nonfinite=True)
+        assert not target.exists()
+
+
+def tiny_gravity(path):
+    with EpisodeFile(path) as ef:
+        return np.asarray(ef.meta["gravity"], np.float64)
+
+
+def test_a_broken_episode_is_refused_naming_the_file(episode, tiny_dataset, tmp_path):
+    broken = tmp_path / "broken.h5"
+    shutil.copy(tiny_dataset, broken)
+    with h5py.File(broken, "a") as f:
+        del f["episodes"][sorted(f["episodes"])[1]]["poses"]
+    with pytest.raises(DataError) as err:
+        rollout_file(_sim(episode), broken, tmp_path / "r.h5", progress=False)
+    assert str(err.value).startswith(f"{broken}: ") and "poses" in str(err.value)
+    assert not (tmp_path / "r.h5").exists()
