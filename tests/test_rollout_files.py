@@ -59,7 +59,11 @@ def test_frames_cap_the_rollout_and_must_be_positive(episode):
     full, _ = rollout(sim, x, u)
     np.testing.assert_array_equal(full[:9], short)
     assert rollout(sim, x, u, frames=10 * len(x))[0].shape[0] == len(x)  # capped at the episode's length
-    assert one_step(sim, x, u, frames=8).shape == (8,) + x.shape[1:]
+    forced = one_step(sim, x, u, frames=8)
+    assert forced.shape == (8,) + x.shape[1:] and forced.dtype == np.float32
+    for run in (lambda: rollout(sim, x, u, frames=1)[0], lambda: one_step(sim, x, u, frames=1)):
+        one = run()  # one frame: the first, copied
+        assert one.shape == (1,) + x.shape[1:] and np.array_equal(one[0], x[0])
     for bad in (0, -3):
         with pytest.raises(ConfigError, match=f"frames must be at least 1, got {bad}"):
             rollout(sim, x, u, frames=bad)
