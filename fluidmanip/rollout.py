@@ -67,7 +67,7 @@ def rollout(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fra
     hist = torch.as_tensor(positions[:HISTORY + 1], dtype=torch.float32, device=sim.device)
     state = sim.init_from(hist, torch.as_tensor(poses[1:HISTORY + 1], dtype=torch.float32, device=sim.device), HISTORY)
     out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
-    out[:HISTORY + 1] = positions[:HISTORY + 1]
+    out[:HISTORY + 1] = positions[:min(frames, HISTORY + 1)]  # frames <= H + 1: the first frames, copied
     steps = range(HISTORY + 1, frames)
     if progress:
         from tqdm import tqdm
@@ -94,7 +94,7 @@ def one_step(sim: EpisodeSimulator, positions: np.ndarray, poses: np.ndarray, fr
     """
     frames = _frames(frames, len(positions))
     out = np.empty((frames,) + positions.shape[1:], dtype=np.float32)
-    out[:HISTORY + 1] = positions[:HISTORY + 1]
+    out[:HISTORY + 1] = positions[:min(frames, HISTORY + 1)]  # frames <= H + 1: the first frames, copied
     with torch.no_grad():
         for t in range(HISTORY + 1, frames):
             hist = torch.as_tensor(positions[t - HISTORY - 1:t], dtype=sim.dtype, device=sim.device)
