@@ -34,10 +34,16 @@ def test_chamfer_curve_scores_each_frame():
 
 
 def test_position_mse_pairs_particle_i_with_particle_i():
-    true = np.zeros((2, 2, 3))
+    true = np.full((3, 2, 3), 0.5)
     pred = true.copy()
-    pred[1, 1] = [1.0, 2.0, 2.0]  # |d|^2 = 9 for one of two particles
-    np.testing.assert_allclose(position_mse(pred, true), [0.0, 4.5])
+    pred[1, 1] += [1.0, 2.0, 2.0]  # |d|^2 = 9 for one of two particles
+    pred[2] -= 1.0  # |d|^2 = 3 for both
+    mse = position_mse(pred, true)
+    assert mse.shape == (3,)
+    np.testing.assert_allclose(mse, [0.0, 4.5, 3.0], rtol=1e-12)
+    # float32 trajectories are compared in float64
+    p32, t32 = np.array([[[0.1, 0.2, 0.3]]], np.float32), np.zeros((1, 1, 3), np.float32)
+    assert position_mse(p32, t32)[0] == pytest.approx(float(np.sum(p32.astype(np.float64) ** 2)), rel=1e-15)
     swapped = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]])
     assert position_mse(swapped[:, ::-1], swapped)[0] == pytest.approx(1.0)  # the same set, other order: not 0
 
@@ -63,7 +69,10 @@ def test_inside_solids_and_leak_fraction_combine_every_object():
     walls, floors = inside_solids(x[None], poses, [body, None, body, None], [False, True, False, True])
     assert walls[0].tolist() == [True, True, False, False, False, False]
     assert floors[0].tolist() == [False, False, False, False, True, False]
-    np.testing.assert_allclose(leak_fraction(x[None], poses, [body, None, body, None], [False, True, False, True]), [3 / 6])
+    leak = leak_fraction(np.stack([x, x + [0.0, 0.0, 0.2]]), np.concatenate([poses, poses]), [body, None, body, None],
+                         [False, True, False, True])
+    assert leak.shape == (2,)
+    np.testing.assert_allclose(leak, [3 / 6, 0.0])  # lifted 20 cm, every particle is free
     # The second floor is lower: a particle between the two floors is below the first one only.
     walls2, floors2 = inside_solids(x[None], poses[:, [0, 3, 2, 1]], [body, None, body, None], [False, True, False, True])
     assert floors2[0].tolist() == floors[0].tolist() and walls2[0].tolist() == walls[0].tolist()
