@@ -136,19 +136,30 @@ def write_report(results: dict, justified: dict) -> None:
              "or times out. *No tests*: mutants in code that the group's tests never call (not counted in the rate).",
              "Survivors are either justified in `tests/mutation/justified.toml` (an equivalent mutant, or behaviour",
              "that no test should pin) or listed as open.", "",
-             "| group | modules | tests | mutants | detected | survived | no tests | kill rate |", "|---|---|---|---|---|---|---|---|"]
-    all_det = all_tested = 0
+             "| group | modules | tests | mutants | detected | survived | justified | open | no tests | kill rate |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    all_det = all_tested = all_just = all_open = 0
+    notes = []
     for name in [n for n in order if n in results]:
         r = results[name]
         s = r["stats"]
         det, tested = kill_rate(s)
-        all_det += det
-        all_tested += tested
+        just = sum(1 for m in r["survivor_diffs"] if m in justified)
+        open_ = len(r["survivor_diffs"]) - just
+        all_det, all_tested, all_just, all_open = all_det + det, all_tested + tested, all_just + just, all_open + open_
         rate = f"{100.0 * det / tested:.1f} %" if tested else "-"
         lines.append(f"| {name} | {', '.join(f'`{m}`' for m in r['mutate'])} | {', '.join(f'`{t}`' for t in r['tests'])} | "
-                     f"{s.get('total', 0)} | {det} | {s.get('survived', 0) + s.get('suspicious', 0)} | {s.get('no_tests', 0)} | {rate} |")
+                     f"{s.get('total', 0)} | {det} | {s.get('survived', 0) + s.get('suspicious', 0)} | {just} | {open_} | "
+                     f"{s.get('no_tests', 0)} | {rate} |")
+        if r.get("note"):
+            notes.append(f"{name}: {r['note']}")
     if all_tested:
-        lines += ["", f"**All groups: {all_det} of {all_tested} tested mutants detected ({100.0 * all_det / all_tested:.1f} %).**"]
+        lines += ["", f"**All groups: {all_det} of {all_tested} tested mutants detected ({100.0 * all_det / all_tested:.1f} %).** "
+                  f"Of the {all_just + all_open} survivors, {all_just} are justified (`tests/mutation/justified.toml`) and "
+                  f"{all_open} are open; counting the justified ones as equivalent, {100.0 * all_det / max(all_tested - all_just, 1):.1f} % "
+                  "of the others are detected."]
+    if notes:
+        lines += [""] + [f"- {n}" for n in notes]
     not_run = [n for n in order if n not in results]
     if not_run:
         lines += ["", f"Groups configured but not in this report (not run yet on this machine): {', '.join(not_run)}; "
