@@ -94,6 +94,8 @@ def test_settings_choose_the_graph():
         for a, b in zip(g.edges[k], ref.edges[k]):
             torch.testing.assert_close(a, b)
     assert g.edges["ol"][2].shape[1] == 12 and g.nodes["liquid"].shape[1] == 3 * (HISTORY - 1) + 1
+    surface = make_graph(GraphSettings(0.009, 0.0144, surface_velocity=True), x, u, meshes)
+    assert surface.edges["ol"][2].shape[1] == 11 and surface.nodes["liquid"].shape[1] == 3 * HISTORY
     from fluidmanip.graph.baseline import build_baseline_graph
 
     base = GraphSettings(0.009, 0.012, kind="baseline", mesh_edges=True)
@@ -120,26 +122,30 @@ def test_gravity_is_given_in_the_settings_and_added_to_the_prediction():
 
 
 def test_crossing_offset_turns_the_projection_on():
-    """A wall sweeping 5 cm in one step across a coasting particle: with an offset the step puts it back in front of
-    the wall's face (the slip form by default, the stop form with crossing_slip off); with none it tunnels."""
+    """A wall approaching at 5 mm per frame sweeps 5 cm in one step across a particle coasting along it (1 mm per
+    frame in y): with an offset the step puts it back in front of the wall's face, keeping its tangential motion
+    (crossing_slip, the default) or stopping where its path relative to the wall met the face; with none it
+    tunnels. The path runs from the particle's last position, relative to the wall's last pose."""
     meshes = SceneMeshes.from_arrays(_wall(), [True], dtype=torch.float64)
-    x = torch.tensor([[0.01, 0.0, 0.0]], dtype=torch.float64).expand(HISTORY + 1, 1, 3).clone()
-    u = torch.tensor(np.stack([P.make_pose([-0.01, 0, 0])[None]] * HISTORY))
+    x = torch.tensor([[[0.01, 0.001 * t, 0.0]] for t in range(HISTORY + 1)], dtype=torch.float64)
+    u = torch.tensor(np.stack([P.make_pose([-0.01 - 0.005 * (HISTORY - 1 - k), 0, 0])[None] for k in range(HISTORY)]))
     control = torch.tensor(P.make_pose([0.04, 0, 0])[None])
-    model = Coast(torch.float64)
+    model = Coast(torch.float64).requires_grad_(False)
     free, _ = advance(model, S, meshes, x, u, control)
-    assert float(free[-1, 0, 0]) == pytest.approx(0.01)
-    for slip in (True, False):
-        settings = GraphSettings(0.009, 0.0144, crossing_offset=0.003, crossing_slip=slip)
-        fixed, _ = advance(model, settings, meshes, x, u, control)
-        assert float(fixed[-1, 0, 0]) == pytest.approx(0.04 + 0.002 + 0.003, abs=1e-9)
+    np.testing.assert_allclose(free[-1, 0].numpy(), [0.01, 0.006, 0.0], atol=1e-12)
+    slip, _ = advance(model, GraphSettings(0.009, 0.0144, crossing_offset=0.003), meshes, x, u, control)
+    np.testing.assert_allclose(slip[-1, 0].numpy(), [0.04 + 0.002 + 0.003, 0.006, 0.0], atol=1e-9)
+    stop, _ = advance(model, GraphSettings(0.009, 0.0144, crossing_offset=0.003, crossing_slip=False), meshes, x, u, control)
+    t = (0.02 - 0.002) / (0.02 + 0.03)  # body frame: from x = 0.02 (wall at -0.01) to x = -0.03 (wall at 0.04)
+    np.testing.assert_allclose(stop[-1, 0].numpy(), [0.04 + 0.002 + 0.003, 0.005 + t * 0.001, 0.0], atol=1e-9)
 
 
 def test_prepare_meshes_oversamples_only_for_baselines_that_ask():
     meshes = SceneMeshes.from_arrays(_wall(), [True])
     assert prepare_meshes(S, meshes) is meshes
-    more = prepare_meshes(GraphSettings(0.009, 0.0144, kind="baseline", oversample=3.0), meshes)
-    assert len(more.vertices[0]) > len(meshes.vertices[0])
+    for factor in (1.5, 3.0):
+        more = prepare_meshes(GraphSettings(0.009, 0.0144, kind="baseline", oversample=factor), meshes)
+        assert len(more.vertices[0]) > len(meshes.vertices[0]), factor
 
 
 def test_init_makes_up_a_history_moving_at_the_scenes_velocities():
@@ -151,7 +157,46 @@ def test_init_makes_up_a_history_moving_at_the_scenes_velocities():
     sim = LearnedSimulator(Coast(torch.float64), S)
     moving = sim.init(Scene("moving", (), poses, x, settle_frames=0, velocities=v))
     back = np.arange(HISTORY, -1, -1)[:, None, None]
-    np.testing.assert_allclose(moving.history.numpy(), x[None] - back * v[None] * (1 / 60.0), rtol=1e-6)
+    expected = x.astype(np.float64)[None] - back * (v.astype(np.float64) * (1 / 60.0))[None]
+    np.testing.assert_allclose(moving.history.numpy(), expected, rtol=1e-14, atol=1e-15)  # computed in float64
     resting = sim.init(Scene("resting", (), poses, x, settle_frames=0))
     np.testing.assert_array_equal(resting.history.numpy(), np.broadcast_to(x, (HISTORY + 1, 2, 3)))
     assert resting.frame == 0 and resting.pose_history.shape == (HISTORY, 0, 7)
+
+
+def test_init_and_set_meshes_hand_over_the_objects():
+    """The scene's objects reach the simulator's meshes with their kinematic and floor flags; the state starts at the
+    poses of frame 0."""
+    from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
+
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    floor = trimesh.creation.box([0.5, 0.5, 0.02])
+    objs = (SceneObject("floor", "floor", np.asarray(floor.vertices, np.float32), np.asarray(floor.faces, np.int32),
+                        ObjectType.STATIONARY, True),
+            SceneObject("box", "box", np.asarray(box.vertices, np.float32), np.asarray(box.faces, np.int32),
+                        ObjectType.KINEMATIC, False))
+    poses = np.stack([np.stack([P.IDENTITY, P.make_pose([0.01 * t, 0, 0.2])]) for t in range(3)])
+    sim = LearnedSimulator(Coast(torch.float64), S)
+    state = sim.init(Scene("two", objs, poses, np.array([[0.3, 0.0, 0.1]], np.float32), settle_frames=0))
+    assert sim.meshes.kinematic.tolist() == [False, True] and sim.meshes.planes.tolist() == [True, False]
+    assert [len(v) for v in sim.meshes.vertices] == [8, 8]
+    np.testing.assert_array_equal(state.poses.numpy(), poses[0])
+    np.testing.assert_array_equal(state.pose_history.numpy(), np.broadcast_to(poses[0], (HISTORY, 2, 7)))
+    sim.set_meshes([(box.vertices, box.faces)], [False], planes=[True])
+    assert sim.meshes.planes.tolist() == [True] and sim.meshes.kinematic.tolist() == [False]
+    assert sim.meshes.vertices[0].dtype == torch.float64
+
+
+def test_from_checkpoint_reads_the_settings_and_takes_overrides():
+    from pathlib import Path
+
+    from fluidmanip.checkpoint import simulator_from_checkpoint
+
+    path = Path(__file__).resolve().parents[1] / "fluidmanip" / "assets" / "demo_model.pt"
+    ref, _ = simulator_from_checkpoint(path)
+    sim = LearnedSimulator.from_checkpoint(path)
+    assert sim.settings == ref.settings and sim.device == torch.device("cpu")
+    raw = LearnedSimulator.from_checkpoint(str(path), device="cpu", crossing_offset=0.0)
+    assert raw.settings.crossing_offset == 0.0 and raw.settings.r_liquid == ref.settings.r_liquid
+    for a, b in zip(sim.model.state_dict().values(), ref.model.state_dict().values()):
+        assert torch.equal(a, b)
