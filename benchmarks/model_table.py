@@ -1,7 +1,7 @@
 """The learned-physics table of one checkpoint: every test set, the raw network and with the crossing projection.
 
     python benchmarks/model_table.py CHECKPOINT [--sets Translation,Rotation,Full-Body,Wine-Beaker,Martini-Bottle] \
-        [--episodes 4] [--data-dir data/suite] [--out results/model]
+        [--episodes 4] [--data-dir data/suite] [--out results/model] [--floor-catch]
 
 Per set and mode (``raw``: no crossing projection; ``projected``: the slip projection at half a spacing, or the
 offset the checkpoint was trained with), over the first ``--episodes`` held-out episodes at all their frames:
@@ -45,8 +45,10 @@ def projection_offset(ckpt: dict) -> float:
     return baked if baked > 0 else 0.5 * float(ckpt.get("spacing", 0.006))
 
 
-def roll_out(path: Path, sets: dict[str, Path], out: Path, episodes: int, frames: int | None) -> dict:
-    """Rollout files of both modes and of the carried reference: ``{(mode, set): path}``."""
+def roll_out(path: Path, sets: dict[str, Path], out: Path, episodes: int, frames: int | None,
+             graph: dict | None = None) -> dict:
+    """Rollout files of both modes and of the carried reference: ``{(mode, set): path}``. ``graph`` overrides
+    graph settings of the checkpoint in both modes (e.g. ``{"floor_catch": True}``)."""
     ckpt = checkpoint.load(path)
     offsets = {"raw": 0.0, "projected": projection_offset(ckpt)}
     files = {}
@@ -56,7 +58,7 @@ def roll_out(path: Path, sets: dict[str, Path], out: Path, episodes: int, frames
             dest = out / "rollouts" / f"{mode}-{name}.h5"
             if not dest.exists():
                 if sim is None:
-                    sim, _ = checkpoint.simulator_from_checkpoint(path, "cpu", crossing_offset=offset)
+                    sim, _ = checkpoint.simulator_from_checkpoint(path, "cpu", **{**(graph or {}), "crossing_offset": offset})
                 rollout_file(sim, data, dest, checkpoint=str(path), model_name=mode, frames=frames,
                              episodes=list(range(episodes)))
             files[(mode, name)] = dest
@@ -79,7 +81,8 @@ def cell(summary: dict, mode: str, name: str) -> dict:
 
 
 def markdown(result: dict) -> str:
-    lines = [f"Checkpoint `{result['checkpoint']}` ({result['steps']} steps), {result['episodes']} held-out episodes "
+    extra = "".join(f", {k} = {v}" for k, v in result.get("graph_overrides", {}).items())
+    lines = [f"Checkpoint `{result['checkpoint']}` ({result['steps']} steps{extra}), {result['episodes']} held-out episodes "
              "per set, all frames. A cell in bold meets its limit (leaks <= 1 %, Chamfer <= 8 mm, poured gap <= 0.10, "
              "density gap <= 10 %).", "",
              "| set | mode | Chamfer (mm) | carried / model | leaked | largest poured gap | largest density gap |",
@@ -111,14 +114,18 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="test episodes' length when they must be generated (415)")
     ap.add_argument("--out", type=Path, default=Path("results/model"))
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--floor-catch", action="store_true",
+                    help="roll out with the floor_catch graph option on, whatever the checkpoint was trained with")
     args = ap.parse_args()
     if not args.checkpoint.is_file():
         ap.error(f"{args.checkpoint} is not a file; give a checkpoint written by `fluidmanip train`")
     torch.set_num_threads(args.threads)
     sets = suite.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
-    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames))
+    graph = {"floor_catch": True} if args.floor_catch else {}
+    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames, graph))
     ckpt = checkpoint.load(args.checkpoint)
     result = {"checkpoint": str(args.checkpoint), "steps": int(ckpt["step"]), "episodes": args.episodes,
+              "graph_overrides": graph,
               "projection_offset_m": projection_offset(ckpt), "limits": LIMITS,
               "sets": {name: {mode: cell(summary, mode, name) for mode in ("raw", "projected")} for name in sets}}
     write_text(args.out / "table.json", json.dumps(result, indent=1))

@@ -33,7 +33,7 @@ from fluidmanip.files import write_text  # noqa: E402
 
 OPTIONS = ("latent", "processor_steps", "r_liquid", "r_object", "noise", "batch_size", "lr_init", "lr_final",
            "invariant_features", "gravity_given", "contact_growth", "density_feature", "pushforward", "pushforward_after",
-           "surface_velocity", "signed_walls", "noise_correction", "loss", "huber_delta", "linear_skip", "drift")
+           "surface_velocity", "signed_walls", "noise_correction", "loss", "huber_delta", "linear_skip", "drift", "floor_catch")
 
 
 def frames_within(curve: list[float], limit_mm: float) -> int:

@@ -251,6 +251,8 @@ def cmd_rollout(args) -> int:
         overrides = {"crossing_offset": 0.5 * float(trained if trained is not None else spacing)}
     elif args.project_crossings is False:
         overrides = {"crossing_offset": 0.0}
+    if args.floor_catch is not None:
+        overrides["floor_catch"] = args.floor_catch
     sim, ckpt = simulator_from_checkpoint(args.checkpoint, device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
                        episodes=args.episodes, frames=args.frames, progress=not args.quiet, stop_nonfinite=True)

@@ -145,6 +145,9 @@ class RolloutOptions:
     project_crossings: bool | None = option(None, negatable=True,
                                             help="undo particles' crossings of object surfaces after every step "
                                                  "(against tunnelling); default: as the checkpoint was trained")
+    floor_catch: bool | None = option(None, negatable=True,
+                                      help="keep an edge from every particle below a floor's top face to the floor, "
+                                           "whatever its depth (graph option floor_catch); default: as the checkpoint has it")
     quiet: bool = option(False, help="no progress bar")
 
 

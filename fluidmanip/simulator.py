@@ -38,6 +38,7 @@ class GraphSettings:
     density_rest: float | None = None  # kernel density of the liquid at rest: adds the compression rho / rho_rest - 1 as a liquid feature
     crossing_slip: bool = True  # the projection undoes only the normal part of a crossing (False: stop at the crossing point)
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface (negative inside the solid)
+    floor_catch: bool = False  # a particle below a floor's top face keeps an edge to the floor whatever its depth
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -47,7 +48,7 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
         return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
-                       settings.density_rest, settings.signed_walls)
+                       settings.density_rest, settings.signed_walls, settings.floor_catch)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

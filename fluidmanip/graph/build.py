@@ -152,6 +152,7 @@ def build_graph(
     gravity: torch.Tensor | None = None,
     density_rest: float | None = None,
     signed_walls: bool = False,
+    floor_catch: bool = False,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -180,6 +181,12 @@ def build_graph(
         signed_walls: append to ``ol`` the particle's signed distance to the surface (m, negative inside the
             object's solid): ``c - p`` alone looks the same just in front of a wall and just behind it, so
             a particle that has entered a wall could not tell which way is out.
+        floor_catch: a particle below a floor's top face (a plane object, ``meshes.planes``) has an ``ol`` edge
+            to that floor whatever its depth: the edge's closest point is the particle's projection onto the
+            top face, and its geometry is that of a particle at most ``r_object`` deep (the offset to the
+            surface capped at ``r_object`` along the face normal, the signed distance at ``-r_object``). A
+            particle that once passed the contact band would otherwise see nothing of the floor and fall
+            forever; the cap keeps its features within the range of a wall contact.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -219,17 +226,10 @@ def build_graph(
     # everything changes no distance; the objects' coming step is in the surface velocity.
     pose_geo = poses[-2] if invariant and poses.shape[0] > 1 else pose_now
     com_geo = torch_pose.apply(pose_geo, meshes.com) if q else com_world
-    for k in range(q):
-        face, uv, dist = closest_faces(meshes.bodies[k], pose_geo[k], x, r_query)
-        found = face >= 0
-        if reach is not None:
-            found = found & (torch.as_tensor(dist, dtype=dtype, device=device) < r_object + reach.detach())
-        hit = torch.nonzero(found).squeeze(1)
-        if hit.numel() == 0:
-            continue
-        tri = torch_pose.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
-        p = x[hit]
-        c = closest_on_feature(p, tri, uv[hit])
+    planes = meshes.planes if floor_catch and meshes.planes is not None else None
+
+    def edge_features(k: int, hit: torch.Tensor, p: torch.Tensor, c: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
+        """``ol`` features of particles ``hit`` (at ``p`` ``[E, 3]``, world) meeting object ``k`` at ``c``."""
         gap = torch.linalg.norm(c - p, dim=-1, keepdim=True)
         feats = [c - p, c - com_geo[k], gap, torch.linalg.norm(c - com_geo[k], dim=-1, keepdim=True)]
         if invariant:
@@ -244,11 +244,36 @@ def build_graph(
             feats.append((c - c_prev) - vel[-1, hit])
         if signed_walls:
             # The query's sign (inside / outside) is a discrete choice; the magnitude keeps its gradients.
-            inside = torch.as_tensor(dist, device=device)[hit] < 0
             feats.append(torch.where(inside[:, None], -gap, gap))
-        ol_recv.append(hit)
-        ol_send.append(torch.full_like(hit, k))
-        ol_feat.append(torch.cat(feats, -1))
+        return torch.cat(feats, -1)
+
+    for k in range(q):
+        face, uv, dist = closest_faces(meshes.bodies[k], pose_geo[k], x, r_query)
+        found = face >= 0
+        if reach is not None:
+            found = found & (torch.as_tensor(dist, dtype=dtype, device=device) < r_object + reach.detach())
+        hit = torch.nonzero(found).squeeze(1)
+        if hit.numel():
+            tri = torch_pose.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
+            c = closest_on_feature(x[hit], tri, uv[hit])
+            inside = torch.as_tensor(dist, device=device)[hit] < 0
+            ol_recv.append(hit)
+            ol_send.append(torch.full_like(hit, k))
+            ol_feat.append(edge_features(k, hit, x[hit], c, inside))
+        if planes is not None and bool(planes[k]):
+            # The floor's top face: the plane through its highest body-frame vertex, normal body +z.
+            up = torch.zeros(3, dtype=dtype, device=device)
+            up[2] = 1.0
+            top = torch_pose.apply(pose_geo[k], up * meshes.vertices[k][:, 2].max())
+            normal = torch_pose.quat_rotate(pose_geo[k, 3:], up)
+            height = ((x - top) * normal).sum(-1)  # [N] signed height above the top face
+            deep = torch.nonzero((height.detach() < 0) & ~found).squeeze(1)
+            if deep.numel():
+                c = x[deep] - height[deep, None] * normal  # the projection onto the top face
+                depth = torch.clamp(-height[deep, None], max=r_object)
+                ol_recv.append(deep)
+                ol_send.append(torch.full_like(deep, k))
+                ol_feat.append(edge_features(k, deep, c - depth * normal, c, torch.ones_like(deep, dtype=torch.bool)))
     f_ol = 8 + (3 if surface_velocity else 0) + (1 if signed_walls else 0)
     if ol_recv:
         ol = (torch.cat(ol_recv), torch.cat(ol_send), torch.cat(ol_feat))

@@ -54,9 +54,9 @@ def _device(cfg: TrainConfig) -> torch.device:
 def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
-    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls or cfg.linear_skip) \
-            and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls and linear_skip apply to the full and ablated models, "
+    if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls or cfg.linear_skip
+            or cfg.floor_catch) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls, floor_catch and linear_skip apply to the full and ablated models, "
                           f"not {cfg.model!r}")
     from fluidmanip.graph.build import lattice_density
 
@@ -66,7 +66,7 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          surface_velocity=cfg.surface_velocity or cfg.invariant_features, invariant=cfg.invariant_features,
                          contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None,
                          density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None,
-                         signed_walls=cfg.signed_walls, **graph)
+                         signed_walls=cfg.signed_walls, floor_catch=cfg.floor_catch, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:

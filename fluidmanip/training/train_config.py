@@ -29,6 +29,7 @@ class TrainConfig:
     contact_growth: bool = False  # the liquid-object radius grows with each particle's last displacement
     gravity_given: bool = False  # the integrator adds gravity; the network predicts the acceleration minus gravity
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface, so a particle inside a wall knows the way out
+    floor_catch: bool = False  # a particle below the floor's top face keeps an edge to the floor at any depth (features capped at r_object), so it is never lost below it
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
     huber_delta: float = 1.0  # the Huber loss's switch point, in target standard deviations
