@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import trimesh
 
-from fluidmanip.data import episodes as E
+from fluidmanip.data import episodes as episode_format
 from fluidmanip.data.trajectories import ROLLOUT_FORMAT
 
 DT = 1.0 / 60.0
@@ -31,8 +31,8 @@ def scene_meshes() -> dict:
     }
 
 
-OBJECTS = [E.ObjectInfo("floor", "slab", False, True), E.ObjectInfo("box", "box", False, False),
-           E.ObjectInfo("paddle", "paddle", True, False)]
+OBJECTS = [episode_format.ObjectInfo("floor", "slab", False, True), episode_format.ObjectInfo("box", "box", False, False),
+           episode_format.ObjectInfo("paddle", "paddle", True, False)]
 
 
 def trajectory(frames: int, side: int, seed: int, drift: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
@@ -54,10 +54,10 @@ def write_episodes(path: Path, episodes: int = 2, frames: int = 20, side: int = 
     meta = {"scene": "synthetic", "dt": DT, "spacing": SPACING, "gravity": np.array([0.0, 0.0, -9.81]),
             "solver": {}, "generator": {"kind": "test"}}
     with h5py.File(path, "w") as f:
-        E.write_root(f, meta)
+        episode_format.write_root(f, meta)
         for i in range(episodes):
             pos, poses = trajectory(frames, side, seed=i)
-            E.write_episode(f, i, pos, poses, OBJECTS, scene_meshes(), {"seed": i})
+            episode_format.write_episode(f, i, pos, poses, OBJECTS, scene_meshes(), {"seed": i})
     return path
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.graph.build import SceneMeshes
 from fluidmanip.projection import project_crossings
 
@@ -14,14 +14,14 @@ def test_fast_wall_does_not_jump_over_particles():
     meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [True], dtype=torch.float64)
     rng = np.random.default_rng(0)
     x = torch.tensor(rng.uniform([0.0, -0.05, -0.05], [0.02, 0.05, 0.05], (100, 3)))
-    pose0 = torch.tensor(P.make_pose([-0.01, 0, 0]))[None]
-    pose1 = torch.tensor(P.make_pose([0.04, 0, 0]))[None]  # 5 cm in one frame, across every particle
+    pose0 = torch.tensor(pose_math.make_pose([-0.01, 0, 0]))[None]
+    pose1 = torch.tensor(pose_math.make_pose([0.04, 0, 0]))[None]  # 5 cm in one frame, across every particle
     fixed, n = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003, slip=False)
     assert n == 100
     np.testing.assert_allclose(fixed[:, 0].numpy(), 0.04 + 0.002 + 0.003, atol=1e-9)  # in front of the wall's +x face
     np.testing.assert_allclose(fixed[:, 1:].numpy(), x[:, 1:].numpy(), atol=1e-9)
     # A wall that does not reach the particles changes nothing.
-    near = torch.tensor(P.make_pose([-0.005, 0, 0]))[None]
+    near = torch.tensor(pose_math.make_pose([-0.005, 0, 0]))[None]
     same, n = project_crossings(x, x.clone(), pose0, near, meshes, 0.003)
     assert n == 0 and torch.equal(same, x)
 
@@ -31,7 +31,7 @@ def test_slip_projection_keeps_the_tangential_displacement():
     stop puts it where its path met the face."""
     wall = trimesh.creation.box([0.004, 0.2, 0.2])  # faces at x = +-0.002
     meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [False], dtype=torch.float64)
-    pose = torch.tensor(P.make_pose([0, 0, 0]))[None]
+    pose = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
     x0 = torch.tensor([[0.006, 0.0, 0.0]], dtype=torch.float64)
     x1 = torch.tensor([[-0.001, 0.01, -0.005]], dtype=torch.float64)  # 7 mm in, 10 mm along y, -5 mm along z
     slip, n = project_crossings(x0, x1, pose, pose, meshes, 0.003, slip=True)
@@ -46,8 +46,8 @@ def test_projection_is_differentiable_in_the_pose():
     wall = trimesh.creation.box([0.004, 0.2, 0.2])
     meshes = SceneMeshes.from_arrays([(wall.vertices, wall.faces)], [True], dtype=torch.float64)
     x = torch.tensor([[0.01, 0.0, 0.0]], dtype=torch.float64)
-    pose0 = torch.tensor(P.make_pose([-0.01, 0, 0]))[None]
-    pose1 = torch.tensor(P.make_pose([0.04, 0, 0]))[None].requires_grad_(True)
+    pose0 = torch.tensor(pose_math.make_pose([-0.01, 0, 0]))[None]
+    pose1 = torch.tensor(pose_math.make_pose([0.04, 0, 0]))[None].requires_grad_(True)
     fixed, _ = project_crossings(x, x.clone(), pose0, pose1, meshes, 0.003)
     (g,) = torch.autograd.grad(fixed[0, 0], pose1)
     np.testing.assert_allclose(g[0, :3].numpy(), [1.0, 0.0, 0.0], atol=1e-9)
@@ -60,7 +60,7 @@ def test_crossing_fraction_counts_tunnelling():
     wall = trimesh.creation.box([0.004, 0.2, 0.2])
     body = BodyMesh.from_trimesh(wall)
     x = np.random.default_rng(0).uniform([0.0, -0.05, -0.05], [0.02, 0.05, 0.05], (50, 3))
-    poses = np.stack([P.make_pose([-0.01, 0, 0]), P.make_pose([0.04, 0, 0]), P.make_pose([0.045, 0, 0])])[:, None]
+    poses = np.stack([pose_math.make_pose([-0.01, 0, 0]), pose_math.make_pose([0.04, 0, 0]), pose_math.make_pose([0.045, 0, 0])])[:, None]
     still = np.stack([x, x, x])
     np.testing.assert_allclose(crossing_fraction(still, poses, [body]), [1.0, 0.0])
     assert crossing_fraction(still, poses, [None]).sum() == 0
@@ -73,10 +73,10 @@ def test_crossed_walls_marks_each_particle_and_leaks_split_walls_from_floor():
     body = BodyMesh.from_trimesh(trimesh.creation.box([0.004, 0.2, 0.2]))
     x = np.array([[0.01, 0.0, 0.05], [-0.05, 0.0, 0.05], [0.01, 0.0, -0.01]])
     # The wall sweeps from x = -0.01 past x = 0.01 in the first step: only particles 0 and 2 are jumped over.
-    poses = np.stack([P.make_pose([-0.01, 0, 0]), P.make_pose([0.03, 0, 0])])[:, None]
+    poses = np.stack([pose_math.make_pose([-0.01, 0, 0]), pose_math.make_pose([0.03, 0, 0])])[:, None]
     crossed = crossed_walls(np.stack([x, x]), poses, [body])
     assert crossed.shape == (1, 3) and crossed[0].tolist() == [True, False, True]
-    floor_pose = np.broadcast_to(P.IDENTITY, (1, 7))
+    floor_pose = np.broadcast_to(pose_math.IDENTITY, (1, 7))
     inside = np.array([[-0.01, 0.0, 0.05], [0.05, 0.0, 0.05], [0.05, 0.0, -0.01]])  # in the wall, free, below the floor
     walls, floors = inside_solids(inside[None], np.stack([poses[0, 0], floor_pose[0]])[None], [body, None], [False, True])
     assert walls[0].tolist() == [True, False, False] and floors[0].tolist() == [False, False, True]
@@ -95,7 +95,7 @@ def test_slip_is_the_default_and_each_particle_gets_its_own_depth():
     x0 = torch.tensor([[0.006, 0.0, 0.0], [0.010, 0.02, 0.01]], dtype=torch.float64)
     x1 = torch.tensor([[-0.001, 0.01, -0.005], [0.0005, 0.03, 0.0]], dtype=torch.float64)
     expect = np.array([[0.005, 0.01, -0.005], [0.005, 0.03, 0.0]])
-    pose = torch.tensor(P.make_pose([0, 0, 0]))[None]
+    pose = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
     for shift in range(12):
         meshes = SceneMeshes.from_arrays([_wall(shift)], [False], dtype=torch.float64)
         fixed, n = project_crossings(x0, x1, pose, pose, meshes, 0.003)
@@ -110,7 +110,7 @@ def test_every_object_is_checked_and_counted():
     """Three resting walls: the first is crossed by nobody, the second and third by one particle each. Both are put
     back and the count is their sum."""
     meshes = SceneMeshes.from_arrays([_wall(x=0.5), _wall(x=0.0), _wall(x=0.2)], [False] * 3, dtype=torch.float64)
-    poses = torch.tensor(np.stack([P.make_pose([0, 0, 0])] * 3))
+    poses = torch.tensor(np.stack([pose_math.make_pose([0, 0, 0])] * 3))
     x0 = torch.tensor([[0.006, 0.0, 0.0], [0.206, 0.0, 0.0], [0.1, 0.0, 0.0]], dtype=torch.float64)
     x1 = torch.tensor([[-0.001, 0.01, 0.0], [0.199, -0.01, 0.0], [0.1, 0.01, 0.0]], dtype=torch.float64)
     fixed, n = project_crossings(x0, x1, poses, poses, meshes, 0.003)

@@ -6,7 +6,7 @@ import pytest
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.graph.build import HISTORY, SceneMeshes, build_graph
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.simulator import GraphSettings, LearnedSimulator, advance, gravity_tensor, make_graph, prepare_meshes
@@ -43,7 +43,7 @@ def _history(n=4, seed=0):
 
 
 def _poses(q=1, frames=HISTORY):
-    return np.stack([np.stack([P.make_pose([0.001 * t, 0.0, 0.0])] * q) for t in range(frames)])
+    return np.stack([np.stack([pose_math.make_pose([0.001 * t, 0.0, 0.0])] * q) for t in range(frames)])
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
@@ -58,7 +58,7 @@ def test_init_from_and_step(dtype):
     np.testing.assert_allclose(state.velocities.numpy(), x[-1] - x[-2], rtol=1e-4, atol=1e-9)
     np.testing.assert_allclose(state.poses.numpy(), u[-1], atol=1e-7)
     assert torch.equal(state.history, torch.as_tensor(x, dtype=dtype)) and torch.equal(state.pose_history, torch.as_tensor(u, dtype=dtype))
-    control = P.make_pose([0.02, 0.0, 0.0])[None]
+    control = pose_math.make_pose([0.02, 0.0, 0.0])[None]
     with torch.no_grad():
         nxt = sim.step(state, control)
         after = sim.step(nxt, control)
@@ -128,8 +128,8 @@ def test_crossing_offset_turns_the_projection_on():
     tunnels. The path runs from the particle's last position, relative to the wall's last pose."""
     meshes = SceneMeshes.from_arrays(_wall(), [True], dtype=torch.float64)
     x = torch.tensor([[[0.01, 0.001 * t, 0.0]] for t in range(HISTORY + 1)], dtype=torch.float64)
-    u = torch.tensor(np.stack([P.make_pose([-0.01 - 0.005 * (HISTORY - 1 - k), 0, 0])[None] for k in range(HISTORY)]))
-    control = torch.tensor(P.make_pose([0.04, 0, 0])[None])
+    u = torch.tensor(np.stack([pose_math.make_pose([-0.01 - 0.005 * (HISTORY - 1 - k), 0, 0])[None] for k in range(HISTORY)]))
+    control = torch.tensor(pose_math.make_pose([0.04, 0, 0])[None])
     model = Coast(torch.float64).requires_grad_(False)
     free, _ = advance(model, S, meshes, x, u, control)
     np.testing.assert_allclose(free[-1, 0].numpy(), [0.01, 0.006, 0.0], atol=1e-12)
@@ -175,7 +175,7 @@ def test_init_and_set_meshes_hand_over_the_objects():
                         ObjectType.STATIONARY, True),
             SceneObject("box", "box", np.asarray(box.vertices, np.float32), np.asarray(box.faces, np.int32),
                         ObjectType.KINEMATIC, False))
-    poses = np.stack([np.stack([P.IDENTITY, P.make_pose([0.01 * t, 0, 0.2])]) for t in range(3)])
+    poses = np.stack([np.stack([pose_math.IDENTITY, pose_math.make_pose([0.01 * t, 0, 0.2])]) for t in range(3)])
     sim = LearnedSimulator(Coast(torch.float64), S)
     state = sim.init(Scene("two", objs, poses, np.array([[0.3, 0.0, 0.1]], np.float32), settle_frames=0))
     assert sim.meshes.kinematic.tolist() == [False, True] and sim.meshes.planes.tolist() == [True, False]

@@ -6,7 +6,7 @@ import torch
 import trimesh
 
 from fluidmanip.control.mpc import MPCSettings, PourTask, rollout_cost, tilt_poses
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.models.registry import build_model
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
 
@@ -25,7 +25,7 @@ def setup():
     rng = np.random.default_rng(1)
     x = torch.tensor(rng.uniform(-0.02, 0.02, (60, 3)) + [0.0, 0.0, 0.048])  # particles above the box's top face
     hist = x.expand(6, 60, 3).clone()
-    pose0 = torch.tensor(P.IDENTITY)
+    pose0 = torch.tensor(pose_math.IDENTITY)
     pose_hist = pose0.expand(5, 1, 7).clone()
     task = PourTask(jug=0, cup=0, axis=(1.0, 0.0, 0.0), pivot=(0.0, 0.03, 0.04), target=(0.0, 0.03, 0.04), fill=0.3)
     return sim, hist, pose_hist, pose0, task
@@ -33,11 +33,11 @@ def setup():
 
 def test_tilt_poses_rotate_about_the_pivot():
     task = PourTask(jug=0, cup=0, axis=(1.0, 0.0, 0.0), pivot=(0.0, 0.03, 0.04), target=(0, 0, 0), fill=0.1)
-    pose0 = torch.tensor(P.make_pose([0.1, 0.2, 0.3]))
+    pose0 = torch.tensor(pose_math.make_pose([0.1, 0.2, 0.3]))
     poses = tilt_poses(pose0, task, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
-    pivot_world = P.apply(poses.numpy(), np.array(task.pivot))
+    pivot_world = pose_math.apply(poses.numpy(), np.array(task.pivot))
     np.testing.assert_allclose(pivot_world, np.broadcast_to(pivot_world[0], (3, 3)), atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(P.quat_to_rotvec(poses[2, 3:].numpy())), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(pose_math.quat_to_rotvec(poses[2, 3:].numpy())), 1.0, atol=1e-12)
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import trimesh
 
 from fluidmanip.evaluation.metrics import (chamfer, chamfer_curve, crossed_walls, crossing_fraction, inside_solids,
                                            leak_fraction, neighbour_density, position_mse, poured_fraction)
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.geometry.query import BodyMesh
 
 
@@ -57,8 +57,8 @@ def test_inside_solids_and_leak_fraction_combine_every_object():
     """Two walls and two floors: a particle inside either wall or below either floor leaks; one just outside a wall
     or exactly on a floor does not."""
     body = _wall_body()
-    walls_at = [P.make_pose([0.0, 0, 0]), P.make_pose([0.1, 0, 0])]
-    floors_at = [P.make_pose([0, 0, 0.0]), P.make_pose([0, 0, -0.05])]
+    walls_at = [pose.make_pose([0.0, 0, 0]), pose.make_pose([0.1, 0, 0])]
+    floors_at = [pose.make_pose([0, 0, 0.0]), pose.make_pose([0, 0, -0.05])]
     poses = np.stack([walls_at[0], floors_at[0], walls_at[1], floors_at[1]])[None]
     x = np.array([[0.001, 0.0, 0.05],   # inside the first wall
                   [0.101, 0.0, 0.05],   # inside the second wall
@@ -83,8 +83,8 @@ def test_crossed_walls_checks_every_object_whatever_face_is_crossed():
     for shift in range(12):
         body = _wall_body(shift)
         # Wall 0 sweeps from -0.01 past particle 0; wall 1 sweeps past particle 1; neither reaches particle 2.
-        poses = np.stack([np.stack([P.make_pose([-0.01, 0, 0]), P.make_pose([0.09, 0, 0])]),
-                          np.stack([P.make_pose([0.03, 0, 0]), P.make_pose([0.13, 0, 0])])])
+        poses = np.stack([np.stack([pose.make_pose([-0.01, 0, 0]), pose.make_pose([0.09, 0, 0])]),
+                          np.stack([pose.make_pose([0.03, 0, 0]), pose.make_pose([0.13, 0, 0])])])
         crossed = crossed_walls(np.stack([x, x]), poses, [body, body])
         assert crossed.shape == (1, 3) and crossed[0].tolist() == [True, True, False], shift
         np.testing.assert_allclose(crossing_fraction(np.stack([x, x]), poses, [body, body]), [2 / 3])
@@ -94,9 +94,9 @@ def test_crossed_walls_checks_every_object_whatever_face_is_crossed():
 
 def test_a_single_frame_has_no_steps():
     body = _wall_body()
-    out = crossed_walls(np.zeros((1, 4, 3)), np.stack([P.make_pose([0, 0, 0])])[None], [body])
+    out = crossed_walls(np.zeros((1, 4, 3)), np.stack([pose.make_pose([0, 0, 0])])[None], [body])
     assert out.shape == (0, 4) and out.dtype == bool
-    assert crossing_fraction(np.zeros((1, 4, 3)), np.stack([P.make_pose([0, 0, 0])])[None], [body]).shape == (0,)
+    assert crossing_fraction(np.zeros((1, 4, 3)), np.stack([pose.make_pose([0, 0, 0])])[None], [body]).shape == (0,)
 
 
 def test_neighbour_density_counts_the_other_particles_within_the_radius():
@@ -111,4 +111,4 @@ def test_poured_fraction_uses_the_box_of_each_axis():
     bottom but above its lowest coordinate on another axis, is outside."""
     verts = np.array([[-0.05, -0.05, 0.0], [0.05, 0.05, 0.1]])
     x = np.array([[0.07, 0.0, 0.05], [0.0, 0.0, -0.03], [0.0, 0.0, 0.05], [0.0, 0.07, 0.09]])
-    np.testing.assert_allclose(poured_fraction(x[None], P.make_pose([0, 0, 0])[None], verts), [0.75])
+    np.testing.assert_allclose(poured_fraction(x[None], pose.make_pose([0, 0, 0])[None], verts), [0.75])

@@ -3,13 +3,13 @@
 import numpy as np
 
 from fluidmanip.evaluation.metrics import neighbour_density, poured_fraction
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 
 
 def test_poured_fraction_counts_particles_outside_the_box_in_the_body_frame():
     verts = np.array([[-0.05, -0.05, 0.0], [0.05, 0.05, 0.1]])
     x = np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.2], [0.2, 0.0, 0.05], [0.01, 0.01, 0.01]])
-    poses = np.stack([P.make_pose([0, 0, 0]), P.make_pose([0.2, 0, 0])])
+    poses = np.stack([pose.make_pose([0, 0, 0]), pose.make_pose([0.2, 0, 0])])
     f = poured_fraction(np.stack([x, x]), poses, verts)
     np.testing.assert_allclose(f, [0.5, 0.75])
 

@@ -23,13 +23,13 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
         cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / model), model=model, latent=8, processor_steps=1,
                           steps=2, stats_samples=2, valid_every=0)
         ckpts.append(str(train(cfg, progress=False).checkpoint))
-    import fluidmanip.experiments.suite as S
+    from fluidmanip.experiments import suite
 
-    monkeypatch.setitem(S.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
-    monkeypatch.setitem(S.SNAPSHOT_SETS, "mini", ("Wine-Beaker",))
-    monkeypatch.setattr(S, "TABLE3_OBJECTS", ("martini",))
-    real_report = S.write_suite_report
-    monkeypatch.setattr(S, "write_suite_report",
+    monkeypatch.setitem(suite.SUITES, "mini", {"Rotation": "rotation", "Wine-Beaker": "wine_beaker"})
+    monkeypatch.setitem(suite.SNAPSHOT_SETS, "mini", ("Wine-Beaker",))
+    monkeypatch.setattr(suite, "TABLE3_OBJECTS", ("martini",))
+    real_report = suite.write_suite_report
+    monkeypatch.setattr(suite, "write_suite_report",
                         lambda summary, rollouts, out, **kw: real_report(summary, rollouts, out, ("martini",), **kw))
     from fluidmanip import cli
 

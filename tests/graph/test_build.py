@@ -2,7 +2,7 @@ import numpy as np
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.graph.build import SceneMeshes, batch_graphs, build_graph
 
 S = 0.006
@@ -16,9 +16,9 @@ def scene(rng, dtype=torch.float64):
     drift = rng.normal(scale=0.001, size=(6, 200, 3)).cumsum(0)
     positions = torch.tensor(base[None] + drift, dtype=dtype)
     poses = np.zeros((6, 2, 7))
-    poses[:, 0] = P.make_pose([0, 0, 0.0])
+    poses[:, 0] = pose.make_pose([0, 0, 0.0])
     for t in range(6):
-        poses[t, 1] = P.make_pose([0.02 + 0.003 * t, 0.0, 0.1], P.quat_from_axis_angle([1, 1, 0], 0.05 * t))
+        poses[t, 1] = pose.make_pose([0.02 + 0.003 * t, 0.0, 0.1], pose.quat_from_axis_angle([1, 1, 0], 0.05 * t))
     return positions, torch.tensor(poses, dtype=dtype), meshes
 
 
@@ -46,10 +46,10 @@ def test_features_are_translation_invariant(rng):
 def test_rotating_the_scene_rotates_vectors_and_keeps_norms(rng):
     x, u, meshes = scene(rng)
     g = build_graph(x, u, meshes, 1.5 * S, 2.4 * S)
-    qr = P.quat_from_axis_angle([0.3, -0.5, 0.8], 0.9)
-    R = torch.tensor(P.quat_to_matrix(qr), dtype=x.dtype)
+    qr = pose.quat_from_axis_angle([0.3, -0.5, 0.8], 0.9)
+    R = torch.tensor(pose.quat_to_matrix(qr), dtype=x.dtype)
     u_np = u.numpy()
-    u2 = torch.tensor(P.compose(np.broadcast_to(np.r_[0, 0, 0, qr], u_np.shape), u_np), dtype=x.dtype)
+    u2 = torch.tensor(pose.compose(np.broadcast_to(np.r_[0, 0, 0, qr], u_np.shape), u_np), dtype=x.dtype)
     g2 = build_graph(x @ R.T, u2, meshes, 1.5 * S, 2.4 * S)
     rot = lambda f: (f.reshape(f.shape[0], -1, 3) @ R.T).reshape(f.shape[0], -1)
     torch.testing.assert_close(g2.nodes["liquid"], rot(g.nodes["liquid"]), atol=1e-9, rtol=0)
@@ -124,7 +124,7 @@ def test_hand_counted_tiny_scene():
     # Three particles on a line 5 mm apart near the +x face, one far away.
     pts = torch.tensor([[0.056, 0, 0], [0.061, 0, 0], [0.066, 0, 0], [0.3, 0, 0]], dtype=torch.float64)
     positions = pts.expand(6, 4, 3).clone()
-    poses = torch.tensor(np.tile(P.IDENTITY, (6, 1, 1)), dtype=torch.float64)
+    poses = torch.tensor(np.tile(pose.IDENTITY, (6, 1, 1)), dtype=torch.float64)
     g = build_graph(positions, poses, meshes, 0.0055, 0.0125)
     assert sorted(zip(*[t.tolist() for t in g.edges["ll"][:2]])) == [(0, 1), (1, 0), (1, 2), (2, 1)]
     r, s, f = g.edges["ol"]
@@ -140,7 +140,7 @@ def test_surface_velocity_of_a_spinning_body():
     drum = trimesh.creation.cylinder(radius=0.07, height=0.1, sections=64)
     meshes = SceneMeshes.from_arrays([(drum.vertices, drum.faces)], [True], dtype=torch.float64)
     w = 0.05  # rad per frame (3 rad/s at 60 fps) about z through the origin
-    poses = np.stack([P.make_pose([0, 0, 0], P.quat_from_axis_angle([0, 0, 1], w * t)) for t in range(6)])[:, None]
+    poses = np.stack([pose.make_pose([0, 0, 0], pose.quat_from_axis_angle([0, 0, 1], w * t)) for t in range(6)])[:, None]
     ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     pts = np.stack([0.076 * np.cos(ang), 0.076 * np.sin(ang), np.zeros_like(ang)], -1)
     positions = torch.tensor(np.broadcast_to(pts, (6, 40, 3)).copy())

@@ -5,7 +5,7 @@ import numpy as np
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.graph.build import EDGE_NODES, SceneMeshes, batch_graphs, build_graph
 
 F64 = torch.float64
@@ -42,7 +42,7 @@ def test_contact_band_grows_by_the_newest_displacement_only():
     z1 = [0.23, 0.19, 0.15, 0.11, 0.07, 0.07]
     z2 = [0.07, 0.07, 0.07, 0.07, 0.03, 0.03]
     x = torch.tensor([[[0.0, 0.0, a], [0.1, 0.0, b], [-0.1, 0.0, c]] for a, b, c in zip(z0, z1, z2)], dtype=F64)
-    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    u = torch.tensor(np.broadcast_to(pose.make_pose([0, 0, 0]), (6, 1, 7)).copy())
     meshes = _floor()
     grown = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, contact_growth=True)
     assert grown.edges["ol"][0].tolist() == [0]
@@ -56,7 +56,7 @@ def test_batching_keeps_the_edge_ends_of_its_graphs():
     from fluidmanip.graph.baseline import BASELINE_ENDS, build_baseline_graph
 
     meshes = _floor()
-    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    u = torch.tensor(np.broadcast_to(pose.make_pose([0, 0, 0]), (6, 1, 7)).copy())
     rng = np.random.default_rng(0)
     gs = [build_baseline_graph(torch.tensor(rng.uniform([-0.02, -0.02, 0.002], [0.02, 0.02, 0.02], (n, 3)))
                                .expand(6, n, 3).clone(), u, meshes, 1.5 * S, 2.4 * S) for n in (20, 30)]

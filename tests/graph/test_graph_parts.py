@@ -6,7 +6,7 @@ import pytest
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.graph.build import SceneMeshes, batch_graphs, build_graph, closest_on_feature, lattice_density
 
 F64 = torch.float64
@@ -66,7 +66,7 @@ def test_scene_meshes_hold_centres_of_mass_types_and_floors():
 def test_batching_offsets_every_edge_set_by_its_own_node_sets():
     cube = trimesh.creation.box([0.02, 0.02, 0.02])
     m = SceneMeshes.from_arrays([(cube.vertices, cube.faces)] * 2, [True, False], dtype=F64)
-    poses = torch.tensor(np.tile(np.stack([P.make_pose([0, 0, 0]), P.make_pose([0.1, 0, 0])]), (6, 1, 1)), dtype=F64)
+    poses = torch.tensor(np.tile(np.stack([pose.make_pose([0, 0, 0]), pose.make_pose([0.1, 0, 0])]), (6, 1, 1)), dtype=F64)
     x = torch.tensor([[0.013, 0.0, 0.0], [0.017, 0.0, 0.0], [0.3, 0.0, 0.0]], dtype=F64).expand(6, 3, 3).clone()
     g1 = build_graph(x, poses, m, 0.005, 0.005)
     g2 = build_graph(x[:, :2], poses, m, 0.005, 0.005)
@@ -87,7 +87,7 @@ def test_batching_offsets_every_edge_set_by_its_own_node_sets():
 def test_an_object_without_contacts_leaves_later_objects_and_empty_edges_keep_their_width():
     box = trimesh.creation.box([0.1, 0.1, 0.1])
     m = SceneMeshes.from_arrays([(box.vertices, box.faces)] * 2, [False, True], dtype=F64)
-    poses = torch.tensor(np.tile(np.stack([P.make_pose([1.0, 0, 0]), P.make_pose([0, 0, 0])]), (6, 1, 1)), dtype=F64)
+    poses = torch.tensor(np.tile(np.stack([pose.make_pose([1.0, 0, 0]), pose.make_pose([0, 0, 0])]), (6, 1, 1)), dtype=F64)
     x = torch.tensor([[0.053, 0.01, 0.02]], dtype=F64).expand(6, 1, 3).clone()
     r, s, f = build_graph(x, poses, m, 0.005, 0.005).edges["ol"]
     assert r.tolist() == [0] and s.tolist() == [1]  # the far first object has no contact; the second still does
@@ -103,7 +103,7 @@ def test_every_face_can_be_the_closest_one():
     m = SceneMeshes.from_arrays([(box.vertices, box.faces)], [True], dtype=F64)
     centres = box.triangles_center + 0.003 * box.face_normals
     x = torch.tensor(centres, dtype=F64).expand(6, len(centres), 3).clone()
-    poses = torch.tensor(np.tile(P.IDENTITY, (6, 1, 1)), dtype=F64)
+    poses = torch.tensor(np.tile(pose.IDENTITY, (6, 1, 1)), dtype=F64)
     r, _, f = build_graph(x, poses, m, 1e-4, 0.005).edges["ol"]
     assert sorted(r.tolist()) == list(range(len(centres)))
     np.testing.assert_allclose(f[:, 6].numpy(), 0.003, atol=1e-12)
@@ -117,7 +117,7 @@ def test_edge_points_are_clamped_at_both_ends():
 def test_batching_three_graphs_offsets_by_all_earlier_ones():
     cube = trimesh.creation.box([0.02, 0.02, 0.02])
     m = SceneMeshes.from_arrays([(cube.vertices, cube.faces)], [True], dtype=F64)
-    poses = torch.tensor(np.tile(P.IDENTITY, (6, 1, 1)), dtype=F64)
+    poses = torch.tensor(np.tile(pose.IDENTITY, (6, 1, 1)), dtype=F64)
     graphs = [build_graph(torch.tensor([[0.013 + 0.001 * i, 0, 0], [0.017, 0, 0]], dtype=F64).expand(6, 2, 3).clone(),
                           poses, m, 0.005, 0.005) for i in range(3)]
     b = batch_graphs(graphs)

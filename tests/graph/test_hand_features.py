@@ -12,7 +12,7 @@ import pytest
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.graph.build import SceneMeshes, build_graph
 
 F64 = torch.float64
@@ -44,8 +44,8 @@ def tiny():
         x[j] = x[j + 1] - np.stack([particle_velocity(i, j) for i in range(4)])
     box_x = np.concatenate([[0.0], np.cumsum(BOX_STEPS)])  # frames t-4 .. t+1
     spin = np.concatenate([[0.0], np.cumsum(SPIN_STEPS)])
-    poses = np.stack([np.stack([P.make_pose([box_x[k], 0.0, 0.0]),
-                                P.make_pose(CUBE_AT, P.quat_from_axis_angle([0, 0, 1], spin[k]))]) for k in range(6)])
+    poses = np.stack([np.stack([pose_math.make_pose([box_x[k], 0.0, 0.0]),
+                                pose_math.make_pose(CUBE_AT, pose_math.quat_from_axis_angle([0, 0, 1], spin[k]))]) for k in range(6)])
     return torch.tensor(x, dtype=F64), torch.tensor(poses, dtype=F64), meshes, box, cube, spin
 
 

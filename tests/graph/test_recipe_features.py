@@ -5,7 +5,7 @@ import numpy as np
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.graph.build import SceneMeshes, build_graph
 from fluidmanip.simulator import GraphSettings, advance
 
@@ -66,7 +66,7 @@ def test_contact_band_grows_with_displacement():
     falling = torch.stack([torch.zeros(6, dtype=torch.float64), torch.zeros(6, dtype=torch.float64), z], -1)
     resting = torch.tensor([0.1, 0.0, 0.03], dtype=torch.float64).expand(6, 3)
     x = torch.stack([falling, resting], 1)
-    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    u = torch.tensor(np.broadcast_to(pose.make_pose([0, 0, 0]), (6, 1, 7)).copy())
     plain = build_graph(x, u, meshes, 1.5 * S, 2.4 * S)
     grown = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, contact_growth=True)
     assert plain.edges["ol"][0].numel() == 0
@@ -127,7 +127,7 @@ def test_signed_walls_tell_inside_from_outside():
     box = trimesh.creation.box([0.2, 0.2, 0.02])  # top face at z = 0.01
     meshes = SceneMeshes.from_arrays([(box.vertices, box.faces)], [False], dtype=torch.float64)
     x = torch.tensor([[0.0, 0.0, 0.012], [0.05, 0.0, 0.008]], dtype=torch.float64).expand(6, 2, 3).clone()
-    u = torch.tensor(np.broadcast_to(P.make_pose([0, 0, 0]), (6, 1, 7)).copy())
+    u = torch.tensor(np.broadcast_to(pose.make_pose([0, 0, 0]), (6, 1, 7)).copy())
     plain = build_graph(x, u, meshes, 1.5 * S, 2.4 * S)
     signed = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, signed_walls=True)
     r, _, f = signed.edges["ol"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose as pose_math
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import simulate
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
@@ -27,9 +27,9 @@ def slide_on_mesh(params: PBFParams) -> tuple[float, float, np.ndarray]:
     origin), the law's speed, and the particle's body-frame positions ``[T, 3]``."""
     slab = trimesh.creation.box([1.0, 0.3, 0.02])
     slab.apply_translation([0.0, 0.0, -0.01])
-    pose = P.make_pose([0, 0, 0], P.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.array(ANGLE)))
+    pose = pose_math.make_pose([0, 0, 0], pose_math.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.array(ANGLE)))
     frames = int(round(SECONDS * 60)) + 1
-    start = P.apply(pose, np.array([[-0.3, 0.0, params.rest_separation]]))
+    start = pose_math.apply(pose, np.array([[-0.3, 0.0, params.rest_separation]]))
     obj = SceneObject("slab", "slab", np.asarray(slab.vertices, np.float32), np.asarray(slab.faces, np.int32),
                       ObjectType.STATIONARY, False)
     poses = np.broadcast_to(pose, (frames, 1, 7)).copy()
@@ -39,7 +39,7 @@ def slide_on_mesh(params: PBFParams) -> tuple[float, float, np.ndarray]:
     drive = max(G * (math.sin(ANGLE) - mu * math.cos(ANGLE)), 0.0)
     t = SECONDS - 0.5 / 60.0  # a frame's displacement is the mean velocity over that frame
     law = drive * (t if k == 0 else (1 - math.exp(-k * t)) / k)
-    return v, law, P.apply_inverse(pose, traj[:, 0].astype(np.float64))
+    return v, law, pose_math.apply_inverse(pose, traj[:, 0].astype(np.float64))
 
 
 @pytest.mark.parametrize("drag, mu", [(4.0, 0.0), (0.0, 0.3), (0.0, 0.0)])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.geometry.query import BodyMesh, closest_points
 from fluidmanip.groundtruth.params import PBFParams
 from fluidmanip.groundtruth.solver import PBFSolver, lattice_constants, simulate
@@ -103,7 +103,7 @@ def test_shaken_closed_box_loses_nothing(closed_box):
     t = np.arange(frames) / 60.0
     v = np.stack([0.8 * np.cos(9 * t), 0.6 * np.sin(7 * t), 0.5 * np.cos(11 * t)], -1)
     w = np.stack([6 * np.sin(5 * t), 4 * np.cos(3 * t), 8 * np.ones_like(t)], -1)
-    poses = integrate_velocities(P.make_pose([0, 0, 0.2]), v, w, 1 / 60.0)[:, None]
+    poses = integrate_velocities(pose.make_pose([0, 0, 0.2]), v, w, 1 / 60.0)[:, None]
     pts = seed_liquid([body], poses[0], 0, 800, params.spacing, params.rest_separation)
     scene = Scene("shake", (obj("box", closed_box, kinematic=True),), poses, pts, settle_frames=10)
     traj = simulate(scene, params)

@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from fluidmanip.groundtruth import validation as V
+from fluidmanip.groundtruth import validation as validation_checks
 from fluidmanip.groundtruth.params import PBFParams
 
 
 @pytest.mark.slow
 def test_orifice_measures_a_draining_jet():
-    r = V.orifice(PBFParams(), hole=4, tank=12, depth=8, window=(0.08, 0.2))
+    r = validation_checks.orifice(PBFParams(), hole=4, tank=12, depth=8, window=(0.08, 0.2))
     assert 0.2 < r["Cd"] < 1.0 and 0.5 < r["Cv"] < 1.1
     # The head is the liquid's height: ~8 spacings at the start, falling while it drains.
     assert 0.02 < r["head_m"] < 8 * 0.006
@@ -24,8 +24,8 @@ def test_orifice_measures_a_draining_jet():
 def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
     """Without film friction a monolayer has no pressure left and slides apart; the default film Coulomb
     term stops it once it is one particle thick."""
-    pinned = V.floor_film(PBFParams(), side=5, seconds=1.0)
-    slips = V.floor_film(PBFParams(film_coulomb=0.0), side=5, seconds=1.0)
+    pinned = validation_checks.floor_film(PBFParams(), side=5, seconds=1.0)
+    slips = validation_checks.floor_film(PBFParams(film_coulomb=0.0), side=5, seconds=1.0)
     assert pinned["monolayer"] > 0.9 and slips["monolayer"] > 0.9
     assert pinned["radius_end"] < 0.25 * slips["radius_end"] and pinned["frozen"] > 0.5 > slips["frozen"]
     # It did spread: the 5 x 5 footprint's RMS radius is 1.4 spacings.
@@ -34,6 +34,6 @@ def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
 
 @pytest.mark.slow
 def test_rest_reports_density_and_jitter():
-    r = V.rest(PBFParams(), particles=600, frames=10)
+    r = validation_checks.rest(PBFParams(), particles=600, frames=10)
     assert 0.98 < r["density_mean"] < 1.03 and r["density_p99"] > r["density_mean"]
     assert 0.0 < r["jitter"] < 1.0

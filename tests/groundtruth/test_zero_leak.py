@@ -7,7 +7,7 @@ every family the objects move within these frames (checked), and the leak count 
 import numpy as np
 import pytest
 
-from fluidmanip.data import generate as G
+from fluidmanip.data import generate as generation
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.evaluation.metrics import inside_solids
 from fluidmanip.geometry.query import BodyMesh
@@ -20,7 +20,7 @@ FRAMES = 40
 @pytest.mark.parametrize("family", sorted(FAMILIES))
 def test_no_particle_ever_enters_a_solid(family, tmp_path):
     out = tmp_path / f"{family}.h5"
-    assert G.generate(family, 1, 3, out, frames=FRAMES, progress=False)["complete"]
+    assert generation.generate(family, 1, 3, out, frames=FRAMES, progress=False)["complete"]
     with EpisodeFile(out) as ef:
         ep = ef.load(0)
     assert ep.positions.shape[0] == FRAMES and np.isfinite(ep.positions).all()

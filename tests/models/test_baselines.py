@@ -5,11 +5,11 @@ import pytest
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.geometry.oversample import mesh_edges, oversample
 from fluidmanip.graph.baseline import build_baseline_graph
 from fluidmanip.graph.build import SceneMeshes
-from fluidmanip import checkpoint as C
+from fluidmanip import checkpoint
 from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import train
 
@@ -33,7 +33,7 @@ def test_baseline_graph_matches_a_hand_count():
     meshes = SceneMeshes.from_arrays([(box.vertices, box.faces), (floor.vertices, floor.faces)], [True, False],
                                      dtype=torch.float64, planes=[False, True])
     pts = torch.tensor([[0.056, 0.05, 0.05], [0.061, 0.05, 0.05], [0.3, 0, 0.2]], dtype=torch.float64)
-    poses = np.tile(P.IDENTITY, (6, 2, 1))
+    poses = np.tile(pose.IDENTITY, (6, 2, 1))
     poses[:, 0, 2] = 0.2  # the box hangs 20 cm above the floor plane at z = 0
     for t in range(6):
         poses[t, 0, 0] = 0.001 * t
@@ -58,12 +58,12 @@ def test_baseline_trains_and_rolls_out(model, tiny_dataset, tmp_path):
     cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / model), model=model, latent=16, processor_steps=2,
                       steps=3, batch_size=2, stats_samples=4, valid_every=0)
     result = train(cfg, progress=False)
-    ck = C.load(result.checkpoint)
+    ck = checkpoint.load(result.checkpoint)
     assert ck["graph"]["kind"] == "baseline" and ck["graph"]["oversample"] == 3.0
     from fluidmanip.rollout import rollout_file
     import h5py
 
-    sim, _ = C.simulator_from_checkpoint(result.checkpoint)
+    sim, _ = checkpoint.simulator_from_checkpoint(result.checkpoint)
     out = rollout_file(sim, tiny_dataset, tmp_path / f"{model}.h5", episodes=[0], frames=10, progress=False)
     with h5py.File(out) as f:
         pred = f["episodes"]["00000"]["predicted"][()]

@@ -149,7 +149,7 @@ def test_forward_is_the_message_passing_by_hand():
     import numpy as np
     import trimesh
 
-    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import pose
     from fluidmanip.graph.build import SceneMeshes, build_graph
 
     box = trimesh.creation.box([0.04, 0.04, 0.04])
@@ -157,7 +157,7 @@ def test_forward_is_the_message_passing_by_hand():
     rng = np.random.default_rng(0)
     x = torch.tensor(rng.uniform([-0.03, -0.03, 0.018], [0.03, 0.03, 0.04], (40, 3)), dtype=torch.float32)
     hist = torch.stack([x + 0.001 * t * torch.tensor([1.0, -0.5, 0.2]) for t in range(6)])
-    poses = torch.tensor(np.stack([P.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
+    poses = torch.tensor(np.stack([pose.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
     g = build_graph(hist, poses, meshes, 0.009, 0.0144)
     assert all(g.edges[k][0].numel() > 0 for k in ("ll", "ol", "om", "mo"))
     torch.manual_seed(0)
@@ -172,13 +172,13 @@ def test_normalizer_inputs_are_the_raw_features_behind_each_normalizer():
     import numpy as np
     import trimesh
 
-    from fluidmanip.geometry import pose as P
+    from fluidmanip.geometry import pose
     from fluidmanip.graph.build import SceneMeshes, build_graph
 
     box = trimesh.creation.box([0.04, 0.04, 0.04])
     meshes = SceneMeshes.from_arrays([(box.vertices, box.faces)], [True])
     x = torch.tensor(np.random.default_rng(1).uniform([-0.03, -0.03, 0.018], [0.03, 0.03, 0.04], (30, 3)), dtype=torch.float32)
-    poses = torch.tensor(np.stack([P.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
+    poses = torch.tensor(np.stack([pose.make_pose([0.001 * t, 0, 0]) for t in range(6)])[:, None], dtype=torch.float32)
     g = build_graph(x.expand(6, 30, 3).clone(), poses, meshes, 0.009, 0.0144)
     m = FullModel(latent=4, steps=3, layers=1)
     raw = m.normalizer_inputs(g)

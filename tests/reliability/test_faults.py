@@ -220,9 +220,9 @@ def test_a_particle_count_beyond_the_limit_is_refused_before_allocating(work, cl
 
 
 def test_a_request_beyond_the_memory_is_refused(work, cli, monkeypatch):
-    from fluidmanip.data import generate as G
+    from fluidmanip.data import generate as generation
 
-    monkeypatch.setattr(G, "available_memory", lambda: 300 * 2**20)
+    monkeypatch.setattr(generation, "available_memory", lambda: 300 * 2**20)
     r = cli("generate", "--scene", work / "tiny.yaml", "--out", work / "new.h5", "--quiet")
     assert_refused(r, 2, "GiB", "are available", "--force")
     assert not (work / "new.h5").exists()

@@ -17,10 +17,10 @@ def projecting_checkpoint(work):
 
 def _record_offset(monkeypatch) -> dict:
     """Record the crossing offset of the simulator the command builds (``seen["offset"]``)."""
-    from fluidmanip import checkpoint as C
+    from fluidmanip import checkpoint as checkpoints
 
     seen = {}
-    real = C.simulator_from_checkpoint
+    real = checkpoints.simulator_from_checkpoint
 
     def spy(*a, **k):
         sim, ckpt = real(*a, **k)
@@ -28,7 +28,7 @@ def _record_offset(monkeypatch) -> dict:
         seen["floor_catch"] = sim.settings.floor_catch
         return sim, ckpt
 
-    monkeypatch.setattr(C, "simulator_from_checkpoint", spy)
+    monkeypatch.setattr(checkpoints, "simulator_from_checkpoint", spy)
     return seen
 
 

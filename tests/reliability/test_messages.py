@@ -172,12 +172,12 @@ def test_an_output_folder_that_cannot_be_written(work, cli, monkeypatch):
 
 
 def test_an_unexpected_failure_is_one_line_and_debug_shows_it(work, cli, monkeypatch):
-    from fluidmanip import rollout as R
+    from fluidmanip import rollout as rollouts
 
     def broken(*a, **k):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(R, "rollout_file", broken)
+    monkeypatch.setattr(rollouts, "rollout_file", broken)
     r = cli("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out", work / "o.h5", "--quiet")
     assert_refused(r, 1, "unexpected ZeroDivisionError", "--debug")
     with pytest.raises(ZeroDivisionError):

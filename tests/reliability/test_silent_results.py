@@ -228,16 +228,16 @@ def test_yaml_exponent_without_a_dot_is_a_number(work):
 def _parts_left_by_a_killed_merge(work):
     """Generate into OUT, then put OUT's episodes back as parts with a merge lock of a dead process: what a
     generate killed (or out of disk) in its final merge leaves behind."""
-    from fluidmanip.data import generate as G
+    from fluidmanip.data import generate as generation
 
     out = work / "gen.h5"
     parts = work / "gen.h5.parts"
-    real = G.merge
-    G.merge = lambda *a, **k: "test"  # stop before merging: the parts stay
+    real = generation.merge
+    generation.merge = lambda *a, **k: "test"  # stop before merging: the parts stay
     try:
-        G.generate(str(work / "tiny.yaml"), 2, 0, out, progress=False)
+        generation.generate(str(work / "tiny.yaml"), 2, 0, out, progress=False)
     finally:
-        G.merge = real
+        generation.merge = real
     assert not out.exists() and len(list(parts.glob("episode_*.h5"))) == 2
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -261,7 +261,7 @@ def test_a_live_merge_lock_is_not_reported_complete(work, cli):
 
 
 def test_a_merge_that_runs_out_of_disk_releases_its_lock(work, cli, monkeypatch):
-    from fluidmanip.data import generate as G
+    from fluidmanip.data import generate as generation
     from fluidmanip.errors import NoSpaceError
 
     out, parts = _parts_left_by_a_killed_merge(work)
@@ -270,7 +270,7 @@ def test_a_merge_that_runs_out_of_disk_releases_its_lock(work, cli, monkeypatch)
     def full(path, nbytes, what):
         raise NoSpaceError(f"{what} {path} needs up to 1 MB, but only 0.0 MB can be written")
 
-    monkeypatch.setattr(G, "require_space", full)
+    monkeypatch.setattr(generation, "require_space", full)
     r = cli("generate", "--scene", work / "tiny.yaml", "--episodes", "2", "--out", out, "--quiet")
     assert_refused(r, 1, "merged file", "needs up to")
     assert not out.exists() and len(list(parts.glob("episode_*.h5"))) == 2 and not (parts / ".merge-lock").exists()
@@ -280,13 +280,13 @@ def test_a_merge_that_runs_out_of_disk_releases_its_lock(work, cli, monkeypatch)
 
 
 def test_a_diverged_training_keeps_its_last_checkpoint(work):
-    from fluidmanip import checkpoint as C
+    from fluidmanip import checkpoint as checkpoints
     from fluidmanip.errors import NonFiniteError
 
     path = work / "run" / "checkpoint.pt"
     before = fingerprint(work / "run")
     with pytest.raises(NonFiniteError, match="training diverged at step 7"):
-        C.save(path, model={"w": torch.tensor([1.0, float("nan")])}, step=7)
+        checkpoints.save(path, model={"w": torch.tensor([1.0, float("nan")])}, step=7)
     assert fingerprint(work / "run") == before
 
 

@@ -14,7 +14,7 @@ from fluidmanip.integrator import acceleration, next_position
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.rollout import rollout
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
-from fluidmanip import checkpoint as C
+from fluidmanip import checkpoint as checkpoints
 from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import learning_rate, train
 from learned_fixtures import small_config
@@ -96,13 +96,13 @@ def _train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
     cfg_b = small_config(tiny_dataset, tmp_path / "b")
     calls.clear()
     assert train(cfg_b, progress=False, stop_after=4).step == 4 and len(calls) == 4
-    assert C.load(tmp_path / "b" / "checkpoint.pt")["step"] == 4
+    assert checkpoints.load(tmp_path / "b" / "checkpoint.pt")["step"] == 4
     calls.clear()
     b = train(cfg_b, resume=True, progress=False)
     assert b.step == 8 and len(calls) == 4
     # ... and ends bit-identical to the uninterrupted one: weights, optimizer moments and step counts, learning
     # rate, and both random generators (numpy for the windows, torch for the noise).
-    ck_a, ck_b = C.load(a.checkpoint), C.load(b.checkpoint)
+    ck_a, ck_b = checkpoints.load(a.checkpoint), checkpoints.load(b.checkpoint)
     assert ck_a["step"] == ck_b["step"] == 8
     for k in ck_a["model"]:
         assert torch.equal(ck_a["model"][k], ck_b["model"][k]), k
@@ -142,11 +142,11 @@ def test_checkpoint_errors(tmp_path):
     from fluidmanip.errors import DataError
 
     with pytest.raises(DataError, match="does not exist"):
-        C.load(tmp_path / "none.pt")
+        checkpoints.load(tmp_path / "none.pt")
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(DataError, match="not a readable"):
-        C.load(bad)
+        checkpoints.load(bad)
 
 
 @pytest.mark.slow

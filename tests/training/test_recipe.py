@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from fluidmanip import checkpoint as C
+from fluidmanip import checkpoint
 from fluidmanip.data.windows import EpisodeSet, noisy_inputs
 from fluidmanip.errors import ConfigError
 from fluidmanip.graph.build import HISTORY
@@ -66,11 +66,11 @@ def test_sampled_windows_leave_room_for_the_unroll(tiny_dataset):
 
 def test_recipe_checkpoint_rolls_out_with_its_options(recipe_model, tiny_dataset):
     cfg, result = recipe_model
-    ck = C.load(result.checkpoint)
+    ck = checkpoint.load(result.checkpoint)
     assert ck["graph"]["invariant"] and ck["graph"]["contact_growth"] and ck["graph"]["surface_velocity"]
     assert ck["graph"]["gravity"][2] == pytest.approx(-9.81 / 3600.0)
     assert ck["model_args"]["liquid_dim"] == 13 and ck["model_args"]["ll_dim"] == 7
-    sim, _ = C.simulator_from_checkpoint(result.checkpoint)
+    sim, _ = checkpoint.simulator_from_checkpoint(result.checkpoint)
     from fluidmanip.data.episodes import EpisodeFile
 
     with EpisodeFile(tiny_dataset) as ef:

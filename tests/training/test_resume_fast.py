@@ -4,7 +4,7 @@ uninterrupted run, optimizer moments and random generators included."""
 
 import torch
 
-from fluidmanip import checkpoint as C
+from fluidmanip import checkpoint as checkpoints
 from fluidmanip.training.train import train
 from learned_fixtures import small_config
 
@@ -35,7 +35,7 @@ def test_resume_continues_where_the_run_stopped(tiny_dataset, tmp_path, monkeypa
     finally:
         monkeypatch.undo()
         torch.set_num_threads(threads)
-    ck_a, ck_b = C.load(a.checkpoint), C.load(b.checkpoint)
+    ck_a, ck_b = checkpoints.load(a.checkpoint), checkpoints.load(b.checkpoint)
     assert ck_a["step"] == ck_b["step"] == 3
     for k in ck_a["model"]:
         assert torch.equal(ck_a["model"][k], ck_b["model"][k]), k

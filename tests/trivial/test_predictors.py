@@ -5,7 +5,7 @@ import pytest
 import torch
 import trimesh
 
-from fluidmanip.geometry import pose as P
+from fluidmanip.geometry import pose
 from fluidmanip.scenes.scene import ObjectType, Scene, SceneObject
 from fluidmanip.trivial.predictors import Ballistic, Carried, Static
 
@@ -26,10 +26,10 @@ def scene(box_container):
     floor.apply_translation([0, 0, -0.01])
     frames = 20
     poses = np.zeros((frames, 2, 7))
-    poses[:, 0] = P.IDENTITY
+    poses[:, 0] = pose.IDENTITY
     for t in range(frames):
-        q = P.quat_from_rotvec(np.array([0.0, 0.05 * t, 0.02 * t]))
-        poses[t, 1] = P.make_pose([0.01 * t, -0.004 * t, 0.2 + 0.003 * t], q)
+        q = pose.quat_from_rotvec(np.array([0.0, 0.05 * t, 0.02 * t]))
+        poses[t, 1] = pose.make_pose([0.01 * t, -0.004 * t, 0.2 + 0.003 * t], q)
     particles = np.array([[0.0, 0.0, 0.23], [0.02, -0.01, 0.25], [0.3, 0.0, 0.25], [-0.3, 0.1, 0.6]], np.float32)
     return Scene("hand-made", (_obj("floor", floor, plane=True), _obj("box", box_container, kinematic=True)), poses,
                  particles, DT, settle_frames=0)
@@ -53,10 +53,10 @@ def test_static_keeps_every_particle_where_it_starts(scene):
 def test_carried_moves_the_contained_liquid_rigidly_and_leaves_the_rest(scene):
     traj = _run(Carried(DT), scene)
     inside = [0, 1]  # in the cavity; 2 is beside the box, 3 above everything
-    body = P.apply_inverse(scene.poses[0, 1], scene.particles[inside].astype(np.float64))
+    body = pose.apply_inverse(scene.poses[0, 1], scene.particles[inside].astype(np.float64))
     for t in range(scene.frames):
         # float32 positions of points ~0.3 m from the origin: rounding below 1e-7 m.
-        np.testing.assert_allclose(traj[t, inside], P.apply(scene.poses[t, 1], body), atol=1e-6)
+        np.testing.assert_allclose(traj[t, inside], pose.apply(scene.poses[t, 1], body), atol=1e-6)
     np.testing.assert_array_equal(traj[:, 2:], np.broadcast_to(traj[0, 2:], traj[:, 2:].shape))
     assert np.linalg.norm(traj[-1, 0] - traj[0, 0]) > 0.05  # it did move: the test would pass on a static predictor otherwise
 
@@ -80,10 +80,10 @@ def test_ballistic_keeps_the_start_velocity_of_the_history():
     sim.set_meshes([(np.zeros((3, 3)), np.zeros((1, 3), np.int64))], [False], [True])
     x1 = torch.tensor([[0.0, 0.0, 1.0]])
     x0 = x1 - torch.tensor([[0.01, 0.0, 0.0]])  # 1 cm per frame along x
-    state = sim.init_from(torch.stack([x0, x1]), np.asarray([[P.IDENTITY]]), 5)
+    state = sim.init_from(torch.stack([x0, x1]), np.asarray([[pose.IDENTITY]]), 5)
     assert state.velocities[0, 0].item() == pytest.approx(0.6, rel=1e-5)  # m/s
     for _ in range(10):
-        state = sim.step(state, np.asarray([P.IDENTITY]))
+        state = sim.step(state, np.asarray([pose.IDENTITY]))
     assert state.frame == 15
     assert state.positions[0, 0].item() == pytest.approx(0.10, abs=1e-6)  # 10 steps of 1 cm
 
