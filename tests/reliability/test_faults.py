@@ -58,7 +58,7 @@ def test_a_write_that_meets_a_full_disk_midway_is_removed(work, cli):
     args = ("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out", work / "roll.h5", "--quiet")
     assert cli(*args)[0] == 0
     before = fingerprint(work)
-    prelude = "import fluidmanip.rollout as R\nR.require_space = lambda *a, **k: None\n"
+    prelude = "import fluidmanip.rollout\nfluidmanip.rollout.require_space = lambda *a, **k: None\n"
     line = _one_error_line(_run_limited(args, 20_000, work, prelude), 1)
     assert "no space left" in line
     assert fingerprint(work) == before and not _no_temporaries(work)
@@ -78,7 +78,7 @@ def test_train_on_a_full_disk_keeps_the_last_checkpoint(work, checked):
     (work / "t.yaml").write_text(f"train: [{work / 'tiny.h5'}]\nout: {work / 'run'}\nlatent: 8\nprocessor_steps: 1\n"
                                  "steps: 4\nbatch_size: 1\nstats_samples: 4\ncheckpoint_every: 1\nvalid_every: 0\n")
     before = fingerprint(work / "run" / "checkpoint.pt")
-    prelude = "" if checked else "import fluidmanip.checkpoint as C\nC.require_space = lambda *a, **k: None\n"
+    prelude = "" if checked else "import fluidmanip.checkpoint\nfluidmanip.checkpoint.require_space = lambda *a, **k: None\n"
     line = _one_error_line(_run_limited(("train", "--config", work / "t.yaml", "--resume", "--quiet"), 20_000, work,
                                         prelude), 1)
     assert "checkpoint" in line and ("needs up to" if checked else "no space left") in line
@@ -244,7 +244,7 @@ def small_disk(tmp_path):
 def test_a_really_full_disk_midway(work, small_disk):
     args = ("rollout", "--checkpoint", work / "run/checkpoint.pt", "--data", work / "tiny.h5", "--out", small_disk / "r.h5",
             "--quiet")
-    prelude = "import fluidmanip.rollout as R\nR.require_space = lambda *a, **k: None\n"
+    prelude = "import fluidmanip.rollout\nfluidmanip.rollout.require_space = lambda *a, **k: None\n"
     before = fingerprint(work)
     line = _one_error_line(_run_limited(args, resource.RLIM_INFINITY, work, prelude), 1)
     assert "No space left on device" in line
