@@ -38,3 +38,18 @@ def small_config(tiny_dataset, out, **kw):
                 valid_rollout_frames=12, log_every=2)
     base.update(kw)
     return TrainConfig(**base)
+
+
+def counting_optimizer_steps(monkeypatch) -> list:
+    """Record every Adam step taken from now on (one entry per call)."""
+    import torch
+
+    calls = []
+    real = torch.optim.Adam.step
+
+    def step(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", step)
+    return calls

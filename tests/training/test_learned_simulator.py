@@ -17,7 +17,7 @@ from fluidmanip.simulator import GraphSettings, LearnedSimulator
 from fluidmanip import checkpoint as checkpoints
 from fluidmanip.training.train_config import TrainConfig
 from fluidmanip.training.train import learning_rate, train
-from learned_fixtures import small_config
+from learned_fixtures import counting_optimizer_steps, small_config
 
 
 def test_integrator_round_trip(rng):
@@ -73,21 +73,8 @@ def test_train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
         torch.set_num_threads(threads)
 
 
-def _counting_optimizer_steps(monkeypatch) -> list:
-    """Record every Adam step taken from now on (one entry per call)."""
-    calls = []
-    real = torch.optim.Adam.step
-
-    def step(self, *args, **kwargs):
-        calls.append(1)
-        return real(self, *args, **kwargs)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", step)
-    return calls
-
-
 def _train_resume_rollout_evaluate(tiny_dataset, tmp_path, monkeypatch):
-    calls = _counting_optimizer_steps(monkeypatch)
+    calls = counting_optimizer_steps(monkeypatch)
     cfg_a = small_config(tiny_dataset, tmp_path / "a")
     a = train(cfg_a, progress=False)
     assert a.step == 8 and len(calls) == 8

@@ -6,20 +6,13 @@ import torch
 
 from fluidmanip import checkpoint as checkpoints
 from fluidmanip.training.train import train
-from learned_fixtures import small_config
+from learned_fixtures import counting_optimizer_steps, small_config
 
 
 def test_resume_continues_where_the_run_stopped(tiny_dataset, tmp_path, monkeypatch):
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # bit-exact comparisons: one intra-op thread
-    calls = []
-    real = torch.optim.Adam.step
-
-    def step(self, *args, **kwargs):
-        calls.append(1)
-        return real(self, *args, **kwargs)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", step)
+    calls = counting_optimizer_steps(monkeypatch)
     monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
     try:
         kw = dict(latent=8, processor_steps=1, steps=3, batch_size=1, stats_samples=2, checkpoint_every=1,
