@@ -1,10 +1,10 @@
 """The learned-physics table of one checkpoint: every test set, the raw network and with the crossing projection.
 
     python benchmarks/model_table.py CHECKPOINT [--sets Translation,Rotation,Full-Body,Wine-Beaker,Martini-Bottle] \
-        [--episodes 4] [--data-dir data/suite] [--out results/model] [--floor-catch]
+        [--episodes 4] [--data-dir data/suite] [--out results/model] [--floor-catch] [--offset SPACINGS]
 
-Per set and mode (``raw``: no crossing projection; ``projected``: the slip projection at half a spacing, or the
-offset the checkpoint was trained with), over the first ``--episodes`` held-out episodes at all their frames:
+Per set and mode (``raw``: no crossing projection; ``projected``: the slip projection at ``--offset`` spacings, else
+the offset the checkpoint was trained with, else the projection's default), over the first ``--episodes`` held-out episodes at all their frames:
 the mean Chamfer distance (mm), the worst episode's leaks at the last frame (share of particles inside a
 wall or below the floor), its largest poured-fraction gap and its largest density gap, and the mean Chamfer
 of the trivial predictor that carries the liquid rigidly with its container (``carried``; the ratio is
@@ -31,6 +31,7 @@ import torch  # noqa: E402
 from fluidmanip import checkpoint  # noqa: E402
 from fluidmanip.experiments import suite  # noqa: E402
 from fluidmanip.files import write_text  # noqa: E402
+from fluidmanip.projection import default_offset  # noqa: E402
 from fluidmanip.rollout import rollout_file  # noqa: E402
 from fluidmanip.trivial.registry import reference_rollouts  # noqa: E402
 
@@ -39,18 +40,22 @@ SETS = "Translation,Rotation,Full-Body,Wine-Beaker,Martini-Bottle"
 LIMITS = {"leaks": 0.01, "chamfer_mm": 8.0, "poured_gap": 0.10, "density_gap": 0.10}
 
 
-def projection_offset(ckpt: dict) -> float:
-    """The crossing offset of the ``projected`` mode (m): the checkpoint's own, else half its spacing."""
+def projection_offset(ckpt: dict, spacings: float | None = None) -> float:
+    """The crossing offset of the ``projected`` mode (m): ``spacings`` liquid spacings when given, else the
+    checkpoint's own, else :func:`fluidmanip.projection.default_offset`."""
+    spacing = float(ckpt.get("spacing", 0.006))
+    if spacings is not None:
+        return spacings * spacing
     baked = float(ckpt["graph"].get("crossing_offset", 0.0) or 0.0)
-    return baked if baked > 0 else 0.5 * float(ckpt.get("spacing", 0.006))
+    return baked if baked > 0 else default_offset(spacing)
 
 
 def roll_out(path: Path, sets: dict[str, Path], out: Path, episodes: int, frames: int | None,
-             graph: dict | None = None) -> dict:
+             graph: dict | None = None, offset_spacings: float | None = None) -> dict:
     """Rollout files of both modes and of the carried reference: ``{(mode, set): path}``. ``graph`` overrides
     graph settings of the checkpoint in both modes (e.g. ``{"floor_catch": True}``)."""
     ckpt = checkpoint.load(path)
-    offsets = {"raw": 0.0, "projected": projection_offset(ckpt)}
+    offsets = {"raw": 0.0, "projected": projection_offset(ckpt, offset_spacings)}
     files = {}
     for mode, offset in offsets.items():
         sim = None
@@ -82,6 +87,8 @@ def cell(summary: dict, mode: str, name: str) -> dict:
 
 def markdown(result: dict) -> str:
     extra = "".join(f", {k} = {v}" for k, v in result.get("graph_overrides", {}).items())
+    offset = result.get("projection_offset_m")
+    extra += f", projection offset {1000 * offset:g} mm" if offset else ""
     lines = [f"Checkpoint `{result['checkpoint']}` ({result['steps']} steps{extra}), {result['episodes']} held-out episodes "
              "per set, all frames. A cell in bold meets its limit (leaks <= 1 %, Chamfer <= 8 mm, poured gap <= 0.10, "
              "density gap <= 10 %).", "",
@@ -114,19 +121,24 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="test episodes' length when they must be generated (415)")
     ap.add_argument("--out", type=Path, default=Path("results/model"))
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--offset", type=float, default=None, metavar="SPACINGS",
+                    help="crossing offset of the projected mode in liquid spacings (default: the checkpoint's own, "
+                         "else the projection's default)")
     ap.add_argument("--floor-catch", action="store_true",
                     help="roll out with the floor_catch graph option on, whatever the checkpoint was trained with")
     args = ap.parse_args()
+    if args.offset is not None and not args.offset > 0:
+        ap.error(f"--offset must be a positive number of spacings, got {args.offset}")
     if not args.checkpoint.is_file():
         ap.error(f"{args.checkpoint} is not a file; give a checkpoint written by `fluidmanip train`")
     torch.set_num_threads(args.threads)
     sets = suite.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
     graph = {"floor_catch": True} if args.floor_catch else {}
-    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames, graph))
+    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames, graph, args.offset))
     ckpt = checkpoint.load(args.checkpoint)
     result = {"checkpoint": str(args.checkpoint), "steps": int(ckpt["step"]), "episodes": args.episodes,
               "graph_overrides": graph,
-              "projection_offset_m": projection_offset(ckpt), "limits": LIMITS,
+              "projection_offset_m": projection_offset(ckpt, args.offset), "limits": LIMITS,
               "sets": {name: {mode: cell(summary, mode, name) for mode in ("raw", "projected")} for name in sets}}
     write_text(args.out / "table.json", json.dumps(result, indent=1))
     text = markdown(result)

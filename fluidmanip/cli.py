@@ -244,11 +244,13 @@ def cmd_rollout(args) -> int:
         raise ConfigError(f"{args.checkpoint} was trained on particles {float(trained) * 1e3:g} mm apart, {args.data} "
                           f"has {spacing * 1e3:g} mm; the model's radii and statistics hold at its training spacing only")
     # Default: the checkpoint's own setting; --project-crossings turns the projection on (at the offset the
-    # checkpoint has, else half a spacing), --no-project-crossings off.
+    # checkpoint has, else projection.default_offset), --no-project-crossings off.
     overrides = {}
     baked = float(ckpt["graph"].get("crossing_offset", 0.0) or 0.0)
     if args.project_crossings is True and baked <= 0:
-        overrides = {"crossing_offset": 0.5 * float(trained if trained is not None else spacing)}
+        from fluidmanip.projection import default_offset
+
+        overrides = {"crossing_offset": default_offset(trained if trained is not None else spacing)}
     elif args.project_crossings is False:
         overrides = {"crossing_offset": 0.0}
     if args.floor_catch is not None:

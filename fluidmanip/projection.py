@@ -11,6 +11,15 @@ face. The learned simulator derives velocities from positions, so the particle's
 is the corrected motion. The discrete part (which face) comes
 from the BVH; the correction is rebuilt in torch from that face's plane, so gradients flow through
 it to positions and poses.
+
+A floor (a plane object, ``meshes.planes``) is its top face's whole plane, as the leak metric
+(:func:`fluidmanip.evaluation.metrics.inside_solids`) and ``floor_catch`` take it: a particle that
+goes from above it to below it is corrected wherever it lands, also beyond the edge of the floor's slab.
+
+The offset is small by default (:data:`OFFSET_SPACINGS`): the projection only has to undo the crossing.
+How far a particle then stays from the wall is the network's own contact response; a larger offset
+moves every corrected particle further than its step asked for, and the network meets a jump in its
+velocity history that it never saw in training.
 """
 
 from __future__ import annotations
@@ -20,6 +29,13 @@ import torch
 from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import crossing_faces
 from fluidmanip.graph.build import SceneMeshes
+
+OFFSET_SPACINGS = 0.5  # default crossing offset in liquid spacings (see the module docstring)
+
+
+def default_offset(spacing: float) -> float:
+    """The default crossing offset (m) for a liquid of lattice ``spacing`` (m)."""
+    return OFFSET_SPACINGS * float(spacing)
 
 
 def project_crossings(x_prev: torch.Tensor, x_next: torch.Tensor, pose_prev: torch.Tensor, pose_next: torch.Tensor,
@@ -31,7 +47,12 @@ def project_crossings(x_prev: torch.Tensor, x_next: torch.Tensor, pose_prev: tor
     body-relative displacement (else it stops at the crossing point).
     """
     corrected = 0
+    planes = meshes.planes
     for k in range(meshes.num_objects):
+        if planes is not None and bool(planes[k]):
+            x_next, n = _project_plane(x_prev, x_next, pose_prev[k], pose_next[k], meshes.vertices[k], offset, slip)
+            corrected += n
+            continue
         face = crossing_faces(meshes.bodies[k], pose_prev[k], pose_next[k], x_prev, x_next)
         hit = torch.nonzero(face >= 0).squeeze(1)
         if hit.numel() == 0:
@@ -39,17 +60,36 @@ def project_crossings(x_prev: torch.Tensor, x_next: torch.Tensor, pose_prev: tor
         tri = meshes.vertices[k][meshes.faces[k][face[hit]]]  # [E, 3, 3] body frame
         n = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=-1)
         n = n / torch.linalg.norm(n, dim=-1, keepdim=True)
-        p0 = torch_pose.apply_inverse(pose_prev[k], x_prev[hit])
-        p1 = torch_pose.apply_inverse(pose_next[k], x_next[hit])
-        if slip:
-            # The end point moved back along the normal onto the plane offset in front of the face.
-            depth = ((p1 - tri[:, 0]) * n).sum(-1, keepdim=True) - offset
-            fixed = torch_pose.apply(pose_next[k], p1 - depth * n)
-        else:
-            d = p1 - p0
-            # Intersection of the body-relative path with the face's plane, then the offset along the normal.
-            t = ((tri[:, 0] - p0) * n).sum(-1, keepdim=True) / (d * n).sum(-1, keepdim=True)
-            fixed = torch_pose.apply(pose_next[k], p0 + t * d + offset * n)
-        x_next = x_next.index_copy(0, hit, fixed)
+        fixed = _undo(torch_pose.apply_inverse(pose_prev[k], x_prev[hit]),
+                      torch_pose.apply_inverse(pose_next[k], x_next[hit]), tri[:, 0], n, offset, slip)
+        x_next = x_next.index_copy(0, hit, torch_pose.apply(pose_next[k], fixed))
         corrected += int(hit.numel())
     return x_next, corrected
+
+
+def _undo(p0: torch.Tensor, p1: torch.Tensor, point: torch.Tensor, n: torch.Tensor, offset: float, slip: bool) -> torch.Tensor:
+    """Body-frame end points ``[E, 3]`` of paths ``p0 -> p1`` that crossed the planes through ``point`` with unit
+    normals ``n`` (``[E, 3]`` or ``[3]``), put ``offset`` in front of them."""
+    if slip:
+        # The end point moved back along the normal onto the plane offset in front of the face.
+        depth = ((p1 - point) * n).sum(-1, keepdim=True) - offset
+        return p1 - depth * n
+    d = p1 - p0
+    # Intersection of the body-relative path with the face's plane, then the offset along the normal.
+    t = ((point - p0) * n).sum(-1, keepdim=True) / (d * n).sum(-1, keepdim=True)
+    return p0 + t * d + offset * n
+
+
+def _project_plane(x_prev: torch.Tensor, x_next: torch.Tensor, pose_prev: torch.Tensor, pose_next: torch.Tensor,
+                   vertices: torch.Tensor, offset: float, slip: bool) -> tuple[torch.Tensor, int]:
+    """Undo crossings of a floor's top face: the plane through its highest body-frame vertex, normal body +z."""
+    top = vertices[:, 2].max()
+    p0 = torch_pose.apply_inverse(pose_prev, x_prev)
+    p1 = torch_pose.apply_inverse(pose_next, x_next)
+    hit = torch.nonzero((p0[:, 2] >= top).detach() & (p1[:, 2] < top).detach()).squeeze(1)
+    if hit.numel() == 0:
+        return x_next, 0
+    up = torch.zeros(3, dtype=x_next.dtype, device=x_next.device)
+    up[2] = 1.0
+    fixed = _undo(p0[hit], p1[hit], up * top, up, offset, slip)
+    return x_next.index_copy(0, hit, torch_pose.apply(pose_next, fixed)), int(hit.numel())

@@ -116,3 +116,42 @@ def test_every_object_is_checked_and_counted():
     fixed, n = project_crossings(x0, x1, poses, poses, meshes, 0.003)
     assert n == 2
     np.testing.assert_allclose(fixed.numpy(), [[0.005, 0.01, 0.0], [0.205, -0.01, 0.0], [0.1, 0.01, 0.0]], atol=1e-12)
+
+
+def _tilted_floor():
+    """A 20 cm floor slab whose top face is at body z = 0, raised to 5 cm and tilted 0.3 rad about x."""
+    slab = trimesh.creation.box([0.2, 0.2, 0.02])
+    slab.apply_translation([0, 0, -0.01])
+    meshes = SceneMeshes.from_arrays([(slab.vertices, slab.faces)], [False], planes=[True], dtype=torch.float64)
+    q = pose_math.make_pose([0.0, 0.0, 0.05], [np.sin(0.15), 0.0, 0.0, np.cos(0.15)])
+    return meshes, torch.tensor(q)[None]
+
+
+def test_a_floor_is_its_whole_top_plane():
+    """Beyond the edge of its slab a floor still stops particles (as the leak metric counts them), with the
+    tangential motion kept; a particle that was below it already, or stays above it, is left alone."""
+    meshes, q = _tilted_floor()
+    # Body frame: 1 m from the slab (beyond its 0.1 m half width), 4 mm above the top; falls 10 mm, moves 7 mm along x.
+    body0 = torch.tensor([[1.0, 0.3, 0.004], [0.0, 0.0, -0.03], [0.02, 0.0, 0.01]], dtype=torch.float64)
+    body1 = torch.tensor([[1.007, 0.3, -0.006], [0.0, 0.0, -0.05], [0.02, 0.0, 0.002]], dtype=torch.float64)
+    x0 = torch.tensor(pose_math.apply(q[0].numpy(), body0.numpy()))
+    x1 = torch.tensor(pose_math.apply(q[0].numpy(), body1.numpy()))
+    fixed, n = project_crossings(x0, x1, q, q, meshes, 0.001, slip=True)
+    assert n == 1
+    back = pose_math.apply_inverse(q[0].numpy(), fixed.numpy())
+    np.testing.assert_allclose(back[0], [1.007, 0.3, 0.001], atol=1e-12)
+    np.testing.assert_allclose(fixed[1:].numpy(), x1[1:].numpy(), atol=0)
+    stop, _ = project_crossings(x0, x1, q, q, meshes, 0.001, slip=False)
+    back = pose_math.apply_inverse(q[0].numpy(), stop.numpy())
+    np.testing.assert_allclose(back[0], [1.0 + 0.007 * 0.4, 0.3, 0.001], atol=1e-12)  # 4 of the 10 mm fall were above
+
+
+def test_floor_projection_passes_gradients_to_positions():
+    meshes, q = _tilted_floor()
+    x0 = torch.tensor(pose_math.apply(q[0].numpy(), np.array([[1.0, 0.3, 0.004]])))
+    x1 = torch.tensor(pose_math.apply(q[0].numpy(), np.array([[1.007, 0.3, -0.006]]))).requires_grad_(True)
+    fixed, _ = project_crossings(x0, x1, q, q, meshes, 0.001, slip=True)
+    (g,) = torch.autograd.grad(fixed[0].sum(), x1)
+    normal = pose_math.apply(q[0].numpy(), np.array([[0.0, 0.0, 1.0]]))[0] - q[0, :3].numpy()
+    # Slip keeps the motion in the plane and drops the normal part: the Jacobian is I - n n^T.
+    np.testing.assert_allclose(g[0].numpy(), np.ones(3) - normal * normal.sum(), atol=1e-12)

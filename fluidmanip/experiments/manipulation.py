@@ -53,6 +53,7 @@ def _own_data(scene: str, episodes: int, seed: int, path: Path, frames: int | No
 def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, projected: bool | None = None,
               frames: int | None = None, teacher_forced: bool = False) -> dict[str, Path]:
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
+    from fluidmanip.projection import default_offset
     from fluidmanip.rollout import rollout_file
 
     check_model_names(checkpoints)
@@ -60,7 +61,7 @@ def _rollouts(checkpoints: dict[str, Path], data: Path, out: Path, tag: str, pro
     for name, ckpt in checkpoints.items():
         over = {}
         if projected is not None:
-            over["crossing_offset"] = 0.5 * float(load(ckpt).get("spacing", 0.006)) if projected else 0.0
+            over["crossing_offset"] = default_offset(load(ckpt).get("spacing", 0.006)) if projected else 0.0
         sim, _ = simulator_from_checkpoint(ckpt, **over)
         label = name if projected is None else f"{name}{' + projection' if projected else ''}"
         paths[label] = rollout_file(sim, data, out / f"{tag}-{label.replace(' + ', '_')}.h5", checkpoint=str(ckpt), model_name=label,

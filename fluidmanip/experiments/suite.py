@@ -83,6 +83,7 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
     spacing), so that all models are compared under the same post-step correction.
     """
     from fluidmanip.checkpoint import load, simulator_from_checkpoint  # the learned side: loaded only to roll out
+    from fluidmanip.projection import default_offset
     from fluidmanip.rollout import rollout_file
 
     check_model_names(checkpoints)
@@ -93,7 +94,7 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
             path = out / "rollouts" / f"{model}-{name}.h5"
             if not path.exists():
                 if sim is None:
-                    over = {"crossing_offset": 0.5 * float(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
+                    over = {"crossing_offset": default_offset(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
                     sim, _ = simulator_from_checkpoint(ckpt, device, **over)
                 rollout_file(sim, data, path, checkpoint=str(ckpt), model_name=model, frames=frames,
                              episodes=None if episodes is None else list(range(episodes)))
