@@ -1,7 +1,8 @@
 """The learned-physics table of one checkpoint: every test set, the raw network and with the crossing projection.
 
     python benchmarks/model_table.py CHECKPOINT [--sets Translation,Rotation,Full-Body,Wine-Beaker,Martini-Bottle] \
-        [--episodes 4] [--data-dir data/suite] [--out results/model] [--floor-catch] [--offset SPACINGS]
+        [--episodes 4] [--data-dir data/suite] [--out results/model] [--floor-catch] [--offset SPACINGS] \
+        [--modes raw,projected]
 
 Per set and mode (``raw``: no crossing projection; ``projected``: the slip projection at ``--offset`` spacings, else
 the offset the checkpoint was trained with, else the projection's default), over the first ``--episodes`` held-out episodes at all their frames:
@@ -51,11 +52,13 @@ def projection_offset(ckpt: dict, spacings: float | None = None) -> float:
 
 
 def roll_out(path: Path, sets: dict[str, Path], out: Path, episodes: int, frames: int | None,
-             graph: dict | None = None, offset_spacings: float | None = None) -> dict:
+             graph: dict | None = None, offset_spacings: float | None = None,
+             modes: tuple[str, ...] = ("raw", "projected")) -> dict:
     """Rollout files of both modes and of the carried reference: ``{(mode, set): path}``. ``graph`` overrides
     graph settings of the checkpoint in both modes (e.g. ``{"floor_catch": True}``)."""
     ckpt = checkpoint.load(path)
-    offsets = {"raw": 0.0, "projected": projection_offset(ckpt, offset_spacings)}
+    offsets = {mode: offset for mode, offset in (("raw", 0.0), ("projected", projection_offset(ckpt, offset_spacings)))
+               if mode in modes}
     files = {}
     for mode, offset in offsets.items():
         sim = None
@@ -124,22 +127,26 @@ def main() -> None:
     ap.add_argument("--offset", type=float, default=None, metavar="SPACINGS",
                     help="crossing offset of the projected mode in liquid spacings (default: the checkpoint's own, "
                          "else the projection's default)")
+    ap.add_argument("--modes", default="raw,projected", help="comma-separated modes to roll out: raw, projected")
     ap.add_argument("--floor-catch", action="store_true",
                     help="roll out with the floor_catch graph option on, whatever the checkpoint was trained with")
     args = ap.parse_args()
     if args.offset is not None and not args.offset > 0:
         ap.error(f"--offset must be a positive number of spacings, got {args.offset}")
+    modes = tuple(m for m in args.modes.split(",") if m)
+    if not modes or not set(modes) <= {"raw", "projected"}:
+        ap.error(f"--modes takes raw and/or projected, comma-separated; got {args.modes!r}")
     if not args.checkpoint.is_file():
         ap.error(f"{args.checkpoint} is not a file; give a checkpoint written by `fluidmanip train`")
     torch.set_num_threads(args.threads)
     sets = suite.test_sets("paper", args.data_dir, args.episodes, 2, args.frames, only=args.sets.split(","))
     graph = {"floor_catch": True} if args.floor_catch else {}
-    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames, graph, args.offset))
+    summary = suite.summarize(roll_out(args.checkpoint, sets, args.out, args.episodes, args.frames, graph, args.offset, modes))
     ckpt = checkpoint.load(args.checkpoint)
     result = {"checkpoint": str(args.checkpoint), "steps": int(ckpt["step"]), "episodes": args.episodes,
               "graph_overrides": graph,
               "projection_offset_m": projection_offset(ckpt, args.offset), "limits": LIMITS,
-              "sets": {name: {mode: cell(summary, mode, name) for mode in ("raw", "projected")} for name in sets}}
+              "sets": {name: {mode: cell(summary, mode, name) for mode in modes} for name in sets}}
     write_text(args.out / "table.json", json.dumps(result, indent=1))
     text = markdown(result)
     write_text(args.out / "table.md", text)

@@ -110,3 +110,9 @@ def test_model_table_script(tiny_dataset, tmp_path):
     # The two modes are separate rollouts: the projection moves crossing particles, so the files differ.
     assert cells["raw"]["chamfer_mm"] != cells["projected"]["chamfer_mm"]
     assert "| Rotation | raw |" in r.stdout and "| Rotation | projected |" in r.stdout
+    # --offset sets the projected mode's offset in spacings; --modes rolls out only the modes named.
+    script("model_table.py", ck, "--sets", "Rotation", "--episodes", "1", "--frames", "14", "--data-dir", tmp_path / "sets",
+           "--out", tmp_path / "tab2", "--offset", "0.1", "--modes", "projected")
+    only = json.loads((tmp_path / "tab2" / "table.json").read_text())
+    assert only["projection_offset_m"] == pytest.approx(0.1 * 0.006) and set(only["sets"]["Rotation"]) == {"projected"}
+    assert not (tmp_path / "tab2" / "rollouts" / "raw-Rotation.h5").exists()
