@@ -39,6 +39,7 @@ class GraphSettings:
     crossing_slip: bool = True  # the projection undoes only the normal part of a crossing (False: stop at the crossing point)
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface (negative inside the solid)
     floor_catch: bool = False  # a particle below a floor's top face keeps an edge to the floor whatever its depth
+    acceleration_lags: int | None = None  # invariant: the newest accelerations kept as liquid features (None: all H - 1)
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -48,7 +49,7 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
         return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
-                       settings.density_rest, settings.signed_walls, settings.floor_catch)
+                       settings.density_rest, settings.signed_walls, settings.floor_catch, settings.acceleration_lags)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

@@ -153,6 +153,7 @@ def build_graph(
     density_rest: float | None = None,
     signed_walls: bool = False,
     floor_catch: bool = False,
+    acceleration_lags: int | None = None,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -187,6 +188,10 @@ def build_graph(
             surface capped at ``r_object`` along the face normal, the signed distance at ``-r_object``). A
             particle that once passed the contact band would otherwise see nothing of the floor and fall
             forever; the cap keeps its features within the range of a wall contact.
+        acceleration_lags: with ``invariant``, keep only the newest this many accelerations ``[N, 3 k]``
+            (None: all H - 1). At 0 a particle sees its motion only relative to its neighbours (``ll``) and
+            the walls (``ol``): a lone drop's features are then empty, so its predicted acceleration is
+            the same whatever it did before, and an acceleration cannot feed on its own history.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -199,6 +204,8 @@ def build_graph(
         if gravity is not None:
             acc = acc - gravity.to(dtype)
         liquid = acc.flip(0).permute(1, 0, 2).reshape(x.shape[0], 3 * (h - 1))
+        if acceleration_lags is not None:
+            liquid = liquid[:, :3 * acceleration_lags]  # the newest lags (newest first)
         ll = (recv, send, torch.cat([_with_norm(x[send] - x[recv]), vel[-1, send] - vel[-1, recv]], -1))
         surface_velocity = True
     else:

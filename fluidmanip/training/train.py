@@ -66,7 +66,8 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          surface_velocity=cfg.surface_velocity or cfg.invariant_features, invariant=cfg.invariant_features,
                          contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None,
                          density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None,
-                         signed_walls=cfg.signed_walls, floor_catch=cfg.floor_catch, **graph)
+                         signed_walls=cfg.signed_walls, floor_catch=cfg.floor_catch,
+                         acceleration_lags=cfg.acceleration_lags, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -76,7 +77,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
     args = {"latent": cfg.latent, "steps": cfg.processor_steps, "layers": cfg.mlp_layers,
             "ol_dim": (11 if settings.surface_velocity else 8) + (1 if settings.signed_walls else 0)}
     if settings.invariant:
-        args.update(liquid_dim=3 * (HISTORY - 1), ll_dim=7)
+        lags = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
+        args.update(liquid_dim=3 * lags, ll_dim=7)
     if settings.density_rest is not None:
         args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
     if cfg.linear_skip:

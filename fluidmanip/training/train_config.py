@@ -8,6 +8,7 @@ from dataclasses import dataclass
 # The shortest validation rollout that predicts a frame: the model's history H + 1 = 6 copied frames
 # (fluidmanip.graph.build.HISTORY, not imported here: that module pulls in torch) and one predicted.
 _MIN_ROLLOUT_FRAMES = 7
+_MAX_LAGS = 4  # accelerations in the invariant liquid features: H - 1 (H = 5)
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,7 @@ class TrainConfig:
     gravity_given: bool = False  # the integrator adds gravity; the network predicts the acceleration minus gravity
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface, so a particle inside a wall knows the way out
     floor_catch: bool = False  # a particle below the floor's top face keeps an edge to the floor at any depth (features capped at r_object), so it is never lost below it
+    acceleration_lags: int | None = None  # invariant features: how many of a particle's newest accelerations it sees (None: all H - 1; 0: none, its motion only relative to neighbours and walls, so a lone particle cannot excite itself)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
     huber_delta: float = 1.0  # the Huber loss's switch point, in target standard deviations
@@ -75,6 +77,10 @@ class TrainConfig:
         need(self.valid_rollout_frames >= _MIN_ROLLOUT_FRAMES,
              f"valid_rollout_frames must be at least {_MIN_ROLLOUT_FRAMES} (the model's history and one predicted "
              f"frame), got {self.valid_rollout_frames}")
+        need(self.acceleration_lags is None or 0 <= self.acceleration_lags <= _MAX_LAGS,
+             f"acceleration_lags must lie in 0 .. {_MAX_LAGS} (the model's history), got {self.acceleration_lags}")
+        need(self.acceleration_lags is None or self.invariant_features,
+             "acceleration_lags applies to invariant_features (the liquid features are then accelerations); set invariant_features: true")
         need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
         for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
             number(name, 0.0)

@@ -141,3 +141,43 @@ def test_signed_walls_tell_inside_from_outside():
     d = build_graph(xg, u, meshes, 1.5 * S, 2.4 * S, signed_walls=True).edges["ol"][2][:, -1].sum()
     (grad,) = torch.autograd.grad(d, xg)
     torch.testing.assert_close(grad[-1, :, 2], torch.tensor([1.0, 1.0], dtype=torch.float64))
+
+
+def test_acceleration_lags_keep_the_newest_accelerations(rng):
+    """``acceleration_lags`` k keeps the first 3 k liquid columns (newest first) and changes nothing else."""
+    x, u, meshes = scene(rng)
+    full = feats(build_graph(x, u, meshes, 1.5 * S, 2.4 * S, invariant=True))
+    for k in (0, 1, 4):
+        part = feats(build_graph(x, u, meshes, 1.5 * S, 2.4 * S, invariant=True, acceleration_lags=k))
+        assert part["liquid"].shape[1] == 3 * k
+        torch.testing.assert_close(part["liquid"], full["liquid"][:, :3 * k], atol=0, rtol=0)
+        for key in ("ll", "ll_idx", "ol", "ol_idx"):
+            torch.testing.assert_close(part[key], full[key], atol=0, rtol=0)
+    # Newest first: the kept lag is x_t - 2 x_{t-1} + x_{t-2}.
+    one = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, invariant=True, acceleration_lags=1).nodes["liquid"]
+    torch.testing.assert_close(one, x[-1] - 2 * x[-2] + x[-3])
+
+
+def test_without_acceleration_lags_a_lone_drop_forgets_its_past():
+    """A particle with no neighbour and no wall nearby: at 0 lags its prediction is the same whatever its past
+    accelerations were, so a spurious acceleration cannot feed on itself; with all lags it is not."""
+    from fluidmanip.models.registry import build_model
+
+    meshes = SceneMeshes.from_arrays([], [], dtype=torch.float64)
+    t = torch.arange(6, dtype=torch.float64)[:, None]
+    calm = torch.cat([0.001 * t, 0 * t, 0 * t], -1)[:, None]  # [6, 1, 3]
+    kicked = calm.clone()
+    kicked[-1, 0, 2] += 0.004  # a 4 mm/frame^2 kick in its last step
+    u = torch.zeros((6, 0, 7), dtype=torch.float64)
+    g = torch.tensor([0.0, 0.0, -0.0027], dtype=torch.float64)
+    for lags, same in ((0, True), (None, False)):
+        settings = GraphSettings(r_liquid=0.01, r_object=0.01, invariant=True, surface_velocity=True, gravity=tuple(g.tolist()),
+                                 acceleration_lags=lags)
+        dim = 12 if lags is None else 3 * lags
+        torch.manual_seed(0)
+        model = build_model("full", latent=8, steps=1, layers=1, liquid_dim=dim, ll_dim=7, ol_dim=11).double()
+        a, _ = advance(model, settings, meshes, calm, u[1:], u[0])
+        b, _ = advance(model, settings, meshes, kicked, u[1:], u[0])
+        # The predicted accelerations: the newest second differences of the advanced histories.
+        da = (a[-1] - 2 * a[-2] + a[-3]) - (b[-1] - 2 * b[-2] + b[-3])
+        assert bool(torch.all(da.abs() < 1e-15)) == same

@@ -135,3 +135,33 @@ def test_drift_adds_one_velocity_offset_that_the_target_removes(tiny_dataset):
     assert float(dv[0, 0].norm()) > 1e-4
     torch.testing.assert_close(dv, dv[:1, :1].expand_as(dv), atol=1e-7, rtol=0)
     torch.testing.assert_close(next_position(x[-1], x[-2], a), w.positions[-1], atol=1e-7, rtol=0)
+
+
+def test_acceleration_lags_size_the_network_and_are_checked():
+    from fluidmanip.training.train_config import _MAX_LAGS, TrainConfig
+
+    assert _MAX_LAGS == HISTORY - 1
+    for lags, dim in ((0, 1), (2, 7), (None, 13)):  # 3 per lag, plus the density feature
+        cfg = TrainConfig(train=("x",), invariant_features=True, density_feature=True, acceleration_lags=lags)
+        settings = settings_for(cfg, 0.006)
+        assert settings.acceleration_lags == lags and model_args_for(cfg, settings)["liquid_dim"] == dim
+    for bad, match in (({"acceleration_lags": 5, "invariant_features": True}, "0 .. 4"),
+                       ({"acceleration_lags": -1, "invariant_features": True}, "0 .. 4"),
+                       ({"acceleration_lags": 2}, "invariant_features")):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(train=("x",), **bad)
+
+
+def test_training_without_acceleration_lags_rolls_out(tiny_dataset, tmp_path):
+    cfg = small_config(tiny_dataset, tmp_path / "lags", invariant_features=True, gravity_given=True, density_feature=True,
+                       acceleration_lags=0, steps=2)
+    ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+    assert ck["graph"]["acceleration_lags"] == 0 and ck["model_args"]["liquid_dim"] == 1
+    sim, _ = checkpoint.simulator_from_checkpoint(tmp_path / "lags" / "checkpoint.pt")
+    from fluidmanip.data.episodes import EpisodeFile
+
+    with EpisodeFile(tiny_dataset) as ef:
+        ep = ef.load(0)
+    sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects], [o.plane for o in ep.objects])
+    pred, _ = rollout(sim, ep.positions, ep.poses, 10)
+    assert np.isfinite(pred).all()
