@@ -16,10 +16,8 @@ A floor (a plane object, ``meshes.planes``) is its top face's whole plane, as th
 (:func:`fluidmanip.evaluation.metrics.inside_solids`) and ``floor_catch`` take it: a particle that
 goes from above it to below it is corrected wherever it lands, also beyond the edge of the floor's slab.
 
-The offset is small by default (:data:`OFFSET_SPACINGS`): the projection only has to undo the crossing.
-How far a particle then stays from the wall is the network's own contact response; a larger offset
-moves every corrected particle further than its step asked for, and the network meets a jump in its
-velocity history that it never saw in training.
+The default offset (:data:`OFFSET_SPACINGS`) is the ground truth's particle-to-surface rest distance,
+half a spacing (:class:`fluidmanip.groundtruth.params.PBFParams` ``separation``).
 """
 
 from __future__ import annotations
@@ -30,7 +28,7 @@ from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import crossing_faces
 from fluidmanip.graph.build import SceneMeshes
 
-OFFSET_SPACINGS = 0.5  # default crossing offset in liquid spacings (see the module docstring)
+OFFSET_SPACINGS = 0.5  # default crossing offset in liquid spacings: the ground truth's wall rest distance
 
 
 def default_offset(spacing: float) -> float:
