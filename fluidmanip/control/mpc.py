@@ -83,6 +83,11 @@ class MPCSettings:
     seed: int = 0
     checkpointing: bool = True  # activation checkpointing per step
 
+    def __post_init__(self):
+        for name in ("horizon", "replan", "iterations"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
 
 def tilt_poses(pose0: torch.Tensor, task: PourTask, theta: torch.Tensor) -> torch.Tensor:
     """Jug poses ``[H, 7]`` tilted by ``theta`` ``[H]`` about ``task.axis`` through the pivot."""
@@ -220,7 +225,7 @@ class MPCResult:
 
 def _window(poses: torch.Tensor, start: int, length: int) -> torch.Tensor:
     """``length`` frames of ``poses`` ``[T, Q, 7]`` from ``start``, the last one held past the end."""
-    w = poses[start:start + length]
+    w = poses[start:start + length] if start < poses.shape[0] else poses[-1:]
     if w.shape[0] < length:
         w = torch.cat([w, w[-1:].expand(length - w.shape[0], -1, -1)], 0)
     return w

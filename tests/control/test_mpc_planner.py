@@ -467,3 +467,15 @@ def test_progress_bar_counts_the_frames_only_when_asked(model, capsys):
     run_mpc(stub_sim(), hist0, moving_poses(5), TASK, 5, fill, settings, progress=True)
     err = capsys.readouterr().err
     assert "5/5" in err and "100%" in err
+
+
+def test_window_past_the_end_holds_the_last_pose():
+    poses = torch.arange(3 * 7, dtype=torch.float64).reshape(3, 1, 7)
+    w = _window(poses, 5, 2)
+    assert w.shape == (2, 1, 7) and torch.equal(w, poses[-1:].expand(2, -1, -1))
+
+
+@pytest.mark.parametrize("name", ["horizon", "replan", "iterations"])
+def test_settings_refuse_a_plan_with_nothing_to_do(name):
+    with pytest.raises(ValueError, match=f"{name} must be at least 1"):
+        MPCSettings(**{name: 0})
