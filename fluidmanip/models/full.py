@@ -39,12 +39,26 @@ class FullModel(nn.Module):
             in contact with a moving wall takes the wall's coming displacement relative to its own. Through
             the latents' LayerNorms the deep path must rebuild such magnitudes; the skip carries them
             directly and leaves the rest (pressure, impacts) to the message passing. Zero at initialization.
+        pairwise: decode the liquid's acceleration as pair forces plus wall forces, so the liquid's internal
+            forces cancel (Newton's third law) and a drop or a splash in flight falls at exactly the given
+            gravity: ``a_i = sum_j (alpha_ij d_ij + beta_ij u_ij) + sum_k w_ik``, with ``d_ij`` the unit
+            offset and ``u_ij`` the relative velocity of neighbour j (both reverse with the pair), scalars
+            ``alpha, beta`` from an MLP of ``v_i + v_j`` and the pair's distance (the same for ij and ji),
+            and ``w_ik`` from the latent of liquid-object edge ik. This is the form of the ground truth's
+            position corrections (pressure along ``d_ij``, weighted by ``lambda_i + lambda_j``; XSPH
+            viscosity along ``u_ij``). Needs the invariant ll features (``ll_dim`` 7); the node part of
+            ``linear_skip`` (a per-particle term, which no pair cancels) is then left out.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
-                 liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False):
+                 liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
+                 pairwise: bool = False):
         super().__init__()
+        if pairwise and ll_dim != 7:
+            raise ValueError("pairwise decoding needs the invariant liquid-liquid features (ll_dim 7: offset, distance, "
+                             f"relative velocity), got ll_dim {ll_dim}")
+        self.pairwise = pairwise
         self.mesh_nodes = mesh_nodes
         self.update_objects = update_objects and mesh_nodes
         node_dims = dict(NODE_DIMS, liquid=liquid_dim)
@@ -79,10 +93,17 @@ class FullModel(nn.Module):
         for k in list(self.edge_enc):
             if k not in self.edge_sets:
                 del self.edge_enc[k], self.in_norm[k]
-        self.decoder = MLP(latent, 3, latent, layers, norm=False)
+        if pairwise:
+            self.pair_decoder = MLP(latent + 1, 2, latent, layers, norm=False)  # (alpha, beta) of a pair
+            self.wall_decoder = MLP(latent, 3, latent, layers, norm=False)  # w_ik of a liquid-object edge
+        else:
+            self.decoder = MLP(latent, 3, latent, layers, norm=False)
         self.skip = None
         if linear_skip:
-            self.skip = nn.ModuleDict({"liquid": nn.Linear(liquid_dim, 3, bias=False), "ol": nn.Linear(ol_dim, 3, bias=False)})
+            parts = {"ol": nn.Linear(ol_dim, 3, bias=False)}
+            if not pairwise:
+                parts["liquid"] = nn.Linear(liquid_dim, 3, bias=False)
+            self.skip = nn.ModuleDict(parts)
             for lin in self.skip.values():
                 nn.init.zeros_(lin.weight)
 
@@ -116,8 +137,26 @@ class FullModel(nn.Module):
                 v[k] = v[k] + u
             for k, de in new_e.items():
                 e[k] = e[k] + de
-        out = self.decoder(v["liquid"])
+        n_l = v["liquid"].shape[0]
+        if self.pairwise:
+            out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + \
+                scatter_sum(self.wall_decoder(e["ol"]), idx["ol"][0], n_l)
+            # The sums above are accelerations in target standard deviations; the normalized target is
+            # (a - mean) / std, so the mean enters as one constant shift (which no pair has to cancel).
+            out = out - self.target.mean / self.target.std
+        else:
+            out = self.decoder(v["liquid"])
         if self.skip is not None:
-            n_l = out.shape[0]
-            out = out + self.skip["liquid"](x_nodes["liquid"]) + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
+            if "liquid" in self.skip:
+                out = out + self.skip["liquid"](x_nodes["liquid"])
+            out = out + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
         return out
+
+    def _pair_forces(self, g: Graph, v: torch.Tensor, x_ll: torch.Tensor, idx: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        """``[N, 3]`` sums over each particle's neighbours of ``alpha_ij d_ij + beta_ij u_ij`` (antisymmetric in ij)."""
+        recv, send = idx
+        raw = g.edges["ll"][2]
+        d = raw[:, :3] / raw[:, 3:4].clamp_min(1e-12)  # unit offset from i to j
+        u = raw[:, 4:7] / self.in_norm["ll"].std[4:7]  # relative velocity of j, in its normalizer's units
+        coef = self.pair_decoder(torch.cat([v[recv] + v[send], x_ll[:, 3:4]], -1))  # symmetric in i and j
+        return scatter_sum(coef[:, :1] * d + coef[:, 1:] * u, recv, v.shape[0])

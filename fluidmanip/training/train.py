@@ -55,8 +55,8 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
     if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls or cfg.linear_skip
-            or cfg.floor_catch) and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls, floor_catch and linear_skip apply to the full and ablated models, "
+            or cfg.floor_catch or cfg.pairwise) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls, floor_catch, pairwise and linear_skip apply to the full and ablated models, "
                           f"not {cfg.model!r}")
     from fluidmanip.graph.build import lattice_density
 
@@ -83,6 +83,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
     if cfg.linear_skip:
         args["linear_skip"] = True
+    if cfg.pairwise:
+        args["pairwise"] = True
     return args
 
 

@@ -22,6 +22,7 @@ class TrainConfig:
     latent: int = 128  # latent width and MLP hidden width (paper: 128)
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
+    pairwise: bool = False  # full / ablated: accelerations decoded as pair forces (equal and opposite) plus wall forces, so a splash in flight falls at the given gravity (needs invariant_features)
     linear_skip: bool = False  # full / ablated: a linear map of the normalized node and liquid-object features added to the output
     r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
@@ -77,6 +78,10 @@ class TrainConfig:
         need(self.valid_rollout_frames >= _MIN_ROLLOUT_FRAMES,
              f"valid_rollout_frames must be at least {_MIN_ROLLOUT_FRAMES} (the model's history and one predicted "
              f"frame), got {self.valid_rollout_frames}")
+        need(not self.pairwise or self.invariant_features,
+             "pairwise decodes along the invariant relative velocities; set invariant_features: true")
+        need(not self.pairwise or self.gravity_given,
+             "pairwise forces cancel within the liquid, so gravity must be given; set gravity_given: true")
         need(self.acceleration_lags is None or 0 <= self.acceleration_lags <= _MAX_LAGS,
              f"acceleration_lags must lie in 0 .. {_MAX_LAGS} (the model's history), got {self.acceleration_lags}")
         need(self.acceleration_lags is None or self.invariant_features,

@@ -165,3 +165,27 @@ def test_training_without_acceleration_lags_rolls_out(tiny_dataset, tmp_path):
     sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects], [o.plane for o in ep.objects])
     pred, _ = rollout(sim, ep.positions, ep.poses, 10)
     assert np.isfinite(pred).all()
+
+
+def test_pairwise_trains_and_is_checked(tiny_dataset, tmp_path):
+    from fluidmanip.training.train_config import TrainConfig
+
+    for bad, match in (({"pairwise": True, "gravity_given": True}, "invariant_features"),
+                       ({"pairwise": True, "invariant_features": True}, "gravity_given")):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(train=("x",), **bad)
+    cfg = small_config(tiny_dataset, tmp_path / "pair", invariant_features=True, gravity_given=True, pairwise=True,
+                       linear_skip=True, steps=2)
+    result = train(cfg, progress=False)
+    ck = checkpoint.load(result.checkpoint)
+    assert ck["model_args"]["pairwise"] and ck["config"]["pairwise"]
+    sim, _ = checkpoint.simulator_from_checkpoint(result.checkpoint)
+    assert sim.model.pairwise and all(p.grad is None or torch.isfinite(p.grad).all() for p in sim.model.parameters())
+    # The loss reaches both decoders (pairs and walls) of the trained network.
+    episodes = EpisodeSet([tiny_dataset])
+    gen = torch.Generator().manual_seed(0)
+    loss = batch_loss(sim.model, episodes, sim.settings, 0.0, [(0, HISTORY + 2)], gen)
+    loss.backward()
+    for name in ("pair_decoder", "wall_decoder"):
+        grads = [p.grad for p in getattr(sim.model, name).parameters()]
+        assert all(g is not None for g in grads) and any(float(g.abs().max()) > 0 for g in grads), name

@@ -1,0 +1,97 @@
+"""The pairwise decoder: the liquid's internal forces are equal and opposite, so a splash in flight falls at the
+given gravity whatever the weights; walls still push."""
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from fluidmanip.experiments.probes import free_fall, lone_drop
+from fluidmanip.graph.build import SceneMeshes, build_graph
+from fluidmanip.models.registry import build_model
+from fluidmanip.simulator import GraphSettings, LearnedSimulator
+
+S = 0.006
+G = (0.0, 0.0, -9.81 / 3600)
+
+
+def _model(pairwise: bool, seed: int = 0, **kw):
+    torch.manual_seed(seed)
+    m = build_model("full", latent=16, steps=2, layers=2, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=pairwise, **kw).double()
+    # Statistics far from (0, 1), so that a shift or a scale the decoder mishandles shows.
+    for norm in m.in_norm.values():
+        d = norm.mean.shape[0]
+        norm.set(0.001 * torch.randn(d, dtype=torch.float64), 0.002 + 0.01 * torch.rand(d, dtype=torch.float64))
+    m.target.set(torch.tensor([1e-4, -2e-4, 2.7e-3]), torch.tensor([8e-4, 9e-4, 1.7e-3]))
+    with torch.no_grad():  # output layers away from zero, so every term is felt
+        for p in m.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return m
+
+
+def _cluster(rng, n=60, walls=()):
+    t = torch.arange(6, dtype=torch.float64)[:, None, None]
+    base = torch.tensor(rng.uniform(-0.008, 0.008, (n, 3)))
+    vel = torch.tensor(rng.normal(scale=0.0005, size=(n, 3)))
+    x = base[None] + vel[None] * t + torch.tensor(rng.normal(scale=3e-4, size=(6, n, 3)))
+    meshes = SceneMeshes.from_arrays([(w.vertices, w.faces) for w in walls], [False] * len(walls), dtype=torch.float64)
+    poses = torch.zeros((6, len(walls), 7), dtype=torch.float64)
+    poses[..., 6] = 1.0
+    return x, poses, meshes
+
+
+def _graph(x, poses, meshes):
+    return build_graph(x, poses, meshes, 1.8 * S, 2.4 * S, invariant=True, surface_velocity=True,
+                       gravity=torch.tensor(G, dtype=torch.float64), signed_walls=True)
+
+
+def test_internal_forces_cancel_and_walls_push(rng):
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    assert g.edges["ll"][0].numel() > 200  # a real cluster: every particle has neighbours
+    pair, plain = _model(True), _model(False)
+    a = pair.target.inverse(pair(g))  # [N, 3] m / frame^2, without gravity
+    assert a.abs().max() > 1e-5  # the particles do push each other
+    assert float(a.sum(0).abs().max().detach()) < 1e-12 * float(a.abs().sum().detach())
+    assert plain.target.inverse(plain(g)).sum(0).abs().max() > 1e-4  # the node decoder has a net force
+    # A wall under the cluster adds forces that no pair cancels.
+    slab = trimesh.creation.box([0.2, 0.2, 0.02])
+    slab.apply_translation([0, 0, -0.0235])
+    xw, pw, mw = _cluster(np.random.default_rng(1), walls=(slab,))
+    gw = _graph(xw, pw, mw)
+    assert gw.edges["ol"][0].numel() > 0
+    assert pair.target.inverse(pair(gw)).sum(0).abs().max() > 1e-5
+
+
+def test_pair_forces_are_antisymmetric_edge_by_edge(rng):
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    m = _model(True)
+    captured = {}
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: captured.update(coef=out))
+    m(g)
+    recv, send = g.edges["ll"][:2]
+    key = {(int(r), int(s)): k for k, (r, s) in enumerate(zip(recv, send))}
+    rev = torch.tensor([key[(int(s), int(r))] for r, s in zip(recv, send)])
+    # The same alpha, beta for ij and ji (to rounding: rows of one matrix product may round differently).
+    torch.testing.assert_close(captured["coef"], captured["coef"][rev], atol=1e-13, rtol=0)
+
+
+def test_a_pairwise_network_leaves_free_fall_alone():
+    """Untrained weights: a falling block keeps its centre of mass at g and a lone drop falls freely."""
+    settings = GraphSettings(r_liquid=1.8 * S, r_object=2.4 * S, invariant=True, surface_velocity=True, gravity=G,
+                             signed_walls=True)
+    sim = LearnedSimulator(_model(True), settings)
+    r = free_fall(sim, S)
+    assert abs(r["acceleration_over_g"] - 1.0) < 1e-6
+    drop = lone_drop(sim, S)
+    assert abs(drop["excess_over_g"]) < 1e-5 and abs(drop["memory"]) < 1e-5  # float32 positions 3 m up
+    other = free_fall(LearnedSimulator(_model(False), settings), S)
+    assert abs(other["acceleration_over_g"] - 1.0) > 1e-3
+
+
+def test_pairwise_needs_the_invariant_pair_features():
+    with pytest.raises(ValueError, match="ll_dim 7"):
+        build_model("full", latent=8, steps=1, layers=1, pairwise=True)
+    m = build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True, linear_skip=True)
+    assert set(m.skip) == {"ol"} and not hasattr(m, "decoder")
