@@ -155,3 +155,43 @@ def test_floor_projection_passes_gradients_to_positions():
     normal = pose_math.apply(q[0].numpy(), np.array([[0.0, 0.0, 1.0]]))[0] - q[0, :3].numpy()
     # Slip keeps the motion in the plane and drops the normal part: the Jacobian is I - n n^T.
     np.testing.assert_allclose(g[0].numpy(), np.ones(3) - normal * normal.sum(), atol=1e-12)
+
+
+def _flat_floor():
+    """A floor slab whose top face is the plane z = 0, at rest at the origin."""
+    slab = trimesh.creation.box([0.2, 0.2, 0.02])
+    slab.apply_translation([0, 0, -0.01])
+    meshes = SceneMeshes.from_arrays([(slab.vertices, slab.faces)], [False], planes=[True], dtype=torch.float64)
+    return meshes, torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
+
+
+def test_the_floor_plane_itself_is_outside():
+    """A particle on the top plane is outside: leaving it downwards is a crossing, landing on it is not."""
+    meshes, q = _flat_floor()
+    x0 = torch.tensor([[0.0, 0.0, 0.0], [0.01, 0.0, 0.003], [0.02, 0.0, 0.003]], dtype=torch.float64)
+    x1 = torch.tensor([[0.0, 0.0, -0.002], [0.01, 0.0, 0.0], [0.02, 0.0, 0.001]], dtype=torch.float64)
+    fixed, n = project_crossings(x0, x1, q, q, meshes, 0.001)
+    assert n == 1
+    np.testing.assert_allclose(fixed[0].numpy(), [0.0, 0.0, 0.001], atol=1e-15)
+    assert torch.equal(fixed[1:], x1[1:])
+    same, n = project_crossings(x0[1:], x1[1:], q, q, meshes, 0.001)
+    assert n == 0 and torch.equal(same, x1[1:])
+
+
+def test_a_floor_and_a_wall_are_both_checked_and_counted():
+    meshes, q = _flat_floor()
+    wall = trimesh.creation.box([0.004, 0.2, 0.2])
+    wall.apply_translation([0.0, 0.0, 0.1])
+    both = SceneMeshes.from_arrays([(meshes.vertices[0].numpy(), meshes.faces[0].numpy()), (wall.vertices, wall.faces)],
+                                   [False, False], planes=[True, False], dtype=torch.float64)
+    poses = torch.cat([q, q], 0)
+    x0 = torch.tensor([[0.05, 0.0, 0.004], [0.006, 0.0, 0.1]], dtype=torch.float64)
+    x1 = torch.tensor([[0.05, 0.0, -0.003], [-0.001, 0.0, 0.1]], dtype=torch.float64)  # into the floor; into the wall
+    fixed, n = project_crossings(x0, x1, poses, poses, both, 0.001)
+    assert n == 2
+    np.testing.assert_allclose(fixed.numpy(), [[0.05, 0.0, 0.001], [0.003, 0.0, 0.1]], atol=1e-12)
+    # The same with the wall listed first: the floor's count adds to the wall's.
+    swapped = SceneMeshes.from_arrays([(wall.vertices, wall.faces), (meshes.vertices[0].numpy(), meshes.faces[0].numpy())],
+                                      [False, False], planes=[False, True], dtype=torch.float64)
+    again, n = project_crossings(x0, x1, poses, poses, swapped, 0.001)
+    assert n == 2 and torch.allclose(again, fixed, atol=1e-12)
