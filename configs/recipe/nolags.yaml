@@ -1,8 +1,8 @@
 # Recipe ablation, row "nolags": the "drift" row with acceleration_lags 0. A particle's own past accelerations
 # are no longer liquid features; it sees its motion only relative to its neighbours (ll edges) and the walls (ol
-# edges). With them, a drop thrown clear of the liquid keeps accelerating upwards in rollouts (1-10 mm/frame^2 on
-# top of gravity, frame after frame, until it flies metres away): the network learned that accelerations persist,
-# true inside the liquid and false for a lone drop, which a crossing projection's correction sets off.
+# edges). An inductive bias to test, not a measured fix: the lone-drop probe (experiments.probes.lone_drop) finds
+# that drift-long-16k keeps -0.06 of a kick to a lone drop, so a lone particle's history is not what throws
+# liquid out of the jug (results/recipe/README.md, round 5).
 #   fluidmanip train --config configs/recipe/nolags.yaml
 # Data: the 90 training episodes and the 4 validation episodes of configs/demo.yaml.
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
