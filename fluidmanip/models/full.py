@@ -100,9 +100,9 @@ class FullModel(nn.Module):
             self.decoder = MLP(latent, 3, latent, layers, norm=False)
         self.skip = None
         if linear_skip:
-            parts = {"ol": nn.Linear(ol_dim, 3, bias=False)}
-            if not pairwise:
-                parts["liquid"] = nn.Linear(liquid_dim, 3, bias=False)
+            # "liquid" before "ol": the parameters' order is the optimizer state's order in checkpoints
+            parts = {} if pairwise else {"liquid": nn.Linear(liquid_dim, 3, bias=False)}
+            parts["ol"] = nn.Linear(ol_dim, 3, bias=False)
             self.skip = nn.ModuleDict(parts)
             for lin in self.skip.values():
                 nn.init.zeros_(lin.weight)

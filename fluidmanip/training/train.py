@@ -204,6 +204,22 @@ class TrainResult:
     step: int  # steps done
 
 
+def _check_optimizer_state(optimizer: torch.optim.Optimizer, path: Path) -> None:
+    """Refuse optimizer moments that do not fit their parameters.
+
+    ``Optimizer.load_state_dict`` pairs saved moments with parameters by position only, so a model whose parameters
+    were registered in another order loads without complaint and fails (or silently mixes moments) at the first step.
+    """
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            state = optimizer.state.get(p, {})
+            moment = state.get("exp_avg")
+            if moment is not None and moment.shape != p.shape:
+                raise ConfigError(f"--resume: {path} holds optimizer moments of shape {tuple(moment.shape)} for a "
+                                  f"parameter of shape {tuple(p.shape)}: the model's parameters are not in the order "
+                                  "they were saved in; resume with the code version that wrote the checkpoint")
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> TrainResult:
     """Run (or resume from ``OUT/checkpoint.pt``) training.
 
@@ -258,6 +274,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
+        _check_optimizer_state(optimizer, ckpt_path)
         step = int(ckpt["step"])
         rng.bit_generator.state = ckpt["rng"][rank]["numpy"]
         gen.set_state(ckpt["rng"][rank]["torch"])
