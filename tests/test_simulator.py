@@ -200,3 +200,27 @@ def test_from_checkpoint_reads_the_settings_and_takes_overrides():
     assert raw.settings.crossing_offset == 0.0 and raw.settings.r_liquid == ref.settings.r_liquid
     for a, b in zip(sim.model.state_dict().values(), ref.model.state_dict().values()):
         assert torch.equal(a, b)
+
+
+def test_settings_hand_floor_catch_and_acceleration_lags_to_the_graph():
+    """A particle 5 cm below a floor's top face (past its contact band) gets a floor edge only with ``floor_catch``,
+    and ``acceleration_lags`` keeps only the newest accelerations: both settings reach ``build_graph``."""
+    slab = trimesh.creation.box([1.0, 1.0, 0.02])
+    slab.apply_translation([0.0, 0.0, -0.01])  # top face at z = 0
+    meshes = SceneMeshes.from_arrays([(slab.vertices, slab.faces)], [False], dtype=torch.float64, planes=[True])
+    x = torch.tensor(_history()) - torch.tensor([0.0, 0.0, 0.115])  # z from -0.065 to -0.035: below the top face
+    u = torch.tensor(np.repeat(pose_math.make_pose([0.0, 0.0, 0.0])[None, None], HISTORY + 1, 0))
+    base = dict(invariant=True, gravity=(0.0, 0.0, -0.001), signed_walls=True)
+    g = make_graph(GraphSettings(0.009, 0.0144, floor_catch=True, acceleration_lags=1, **base), x, u, meshes)
+    ref = build_graph(x, u, meshes, 0.009, 0.0144, True, False, True, False, torch.tensor([0.0, 0.0, -0.001], dtype=torch.float64),
+                      None, True, True, 1)
+    for k in ref.nodes:
+        torch.testing.assert_close(g.nodes[k], ref.nodes[k])
+    for k in ref.edges:
+        for a, b in zip(g.edges[k], ref.edges[k]):
+            torch.testing.assert_close(a, b)
+    assert sorted(g.edges["ol"][0].tolist()) == [0, 1, 2, 3]  # every particle is caught by the floor
+    plain = make_graph(GraphSettings(0.009, 0.0144, **base), x, u, meshes)
+    assert plain.edges["ol"][0].numel() == 0  # without floor_catch the deep particles see no wall
+    assert plain.nodes["liquid"].shape[1] == 3 * (HISTORY - 1) and g.nodes["liquid"].shape[1] == 3
+    torch.testing.assert_close(g.nodes["liquid"], plain.nodes["liquid"][:, :3])  # the newest acceleration

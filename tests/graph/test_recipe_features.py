@@ -181,3 +181,18 @@ def test_without_acceleration_lags_a_lone_drop_forgets_its_past():
         # The predicted accelerations: the newest second differences of the advanced histories.
         da = (a[-1] - 2 * a[-2] + a[-3]) - (b[-1] - 2 * b[-2] + b[-3])
         assert bool(torch.all(da.abs() < 1e-15)) == same
+
+
+def test_an_empty_liquid_object_edge_set_has_the_width_of_a_full_one(rng):
+    """Liquid far from every wall (a splash in flight) gets ``ol`` features ``[0, F]`` with the F that edges have
+    near a wall, for every mix of the options that add columns, so a batch may mix both."""
+    import itertools
+
+    x, u, meshes = scene(rng)
+    far = x + torch.tensor([0.0, 0.0, 5.0], dtype=x.dtype)
+    for invariant, surface, signed in itertools.product((False, True), repeat=3):
+        kw = dict(invariant=invariant, surface_velocity=surface, signed_walls=signed)
+        near = build_graph(x, u, meshes, 1.5 * S, 2.4 * S, **kw).edges["ol"][2]
+        away = build_graph(far, u, meshes, 1.5 * S, 2.4 * S, **kw).edges["ol"][2]
+        assert near.shape[0] > 0 and away.shape[0] == 0
+        assert away.shape[1] == near.shape[1] == 8 + 3 * (invariant or surface) + signed, kw

@@ -95,3 +95,39 @@ def test_pairwise_needs_the_invariant_pair_features():
         build_model("full", latent=8, steps=1, layers=1, pairwise=True)
     m = build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True, linear_skip=True)
     assert set(m.skip) == {"ol"} and not hasattr(m, "decoder")
+
+
+def test_set_coefficients_give_the_documented_forces(rng):
+    """With the decoders' outputs fixed (alpha, beta for every pair, w for every wall edge), each particle's output is
+    ``sum_j alpha d_ij + beta u_ij + w * (its wall edges) - mean / std``: ``d_ij`` the unit vector from i to j and
+    ``u_ij`` j's last displacement minus i's, in the ll normalizer's units; both re-derived here from positions."""
+    slab = trimesh.creation.box([0.2, 0.2, 0.02])
+    slab.apply_translation([0, 0, -0.0235])
+    x, poses, meshes = _cluster(rng, n=30, walls=(slab,))
+    g = _graph(x, poses, meshes)
+    m = _model(True)
+    alpha, beta, w = 0.3, -0.7, torch.tensor([0.1, 0.2, -0.4], dtype=torch.float64)
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.stack(
+        [torch.full_like(out[:, 0], alpha), torch.full_like(out[:, 1], beta)], 1))
+    m.wall_decoder.register_forward_hook(lambda mod, inp, out: w.expand_as(out).clone())
+    got = m(g).detach()
+    recv, send = g.edges["ll"][:2]
+    ol_recv = g.edges["ol"][0]
+    assert 0 < torch.unique(ol_recv).numel() < x.shape[1]  # some particles touch the slab, some do not
+    off = x[-1, send] - x[-1, recv]
+    vel = x[-1] - x[-2]
+    u = (vel[send] - vel[recv]) / m.in_norm["ll"].std[4:7]
+    want = torch.zeros((x.shape[1], 3), dtype=torch.float64)
+    want.index_add_(0, recv, alpha * off / off.norm(dim=1, keepdim=True) + beta * u)
+    want.index_add_(0, ol_recv, w.expand(ol_recv.numel(), 3))
+    want = want - m.target.mean / m.target.std
+    torch.testing.assert_close(got, want, atol=1e-9, rtol=1e-9)
+
+
+@pytest.mark.parametrize("layers", [1, 3])
+def test_pair_and_wall_decoders_have_the_processor_width_and_depth_and_no_norm(layers):
+    m = build_model("full", latent=8, steps=1, layers=layers, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True)
+    for dec, d_in, d_out in ((m.pair_decoder, 9, 2), (m.wall_decoder, 8, 3)):
+        lin = [mod for mod in dec.modules() if isinstance(mod, torch.nn.Linear)]
+        assert [(l.in_features, l.out_features) for l in lin] == [(d_in, 8)] + [(8, 8)] * (layers - 1) + [(8, d_out)]
+        assert not any(isinstance(mod, torch.nn.LayerNorm) for mod in dec.modules())
