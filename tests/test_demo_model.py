@@ -1,8 +1,8 @@
 """The shipped demo model's accuracy on a fixed short episode: the held-out pour's first 30 frames.
 
-Its Chamfer distance there is 2.72 mm averaged over the 30 frames and 5.88 mm at the last frame (the copied
-frames 0..5 included, as the demo reports it). A model with the liquid-liquid edge vector reversed gives
-3.82 mm and 11.5 mm on the same frames, so the bounds below (about 18 % and 35 % above the shipped model's
+Its Chamfer distance there is 2.05 mm averaged over the 30 frames and 5.32 mm at the last frame (the copied
+frames 0..5 included, as the demo reports it). The same network with the liquid-liquid offsets reversed gives
+7.18 mm and 24.6 mm on the same frames, so the bounds below (about 22 % and 32 % above the shipped model's
 values; the rollout is deterministic on a CPU, the margins absorb a change of thread count) catch such a
 bug. Retraining the demo model means measuring these two numbers again.
 """
@@ -15,7 +15,7 @@ from fluidmanip.typed_config import to_dict
 from fluidmanip.demo import DEMO_CHECKPOINT, DEMO_SEED, held_out_pour
 
 FRAMES = 30
-MEAN_MM, LAST_MM = 3.2, 8.0
+MEAN_MM, LAST_MM = 2.5, 7.0
 
 
 @pytest.mark.slow
