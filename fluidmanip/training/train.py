@@ -226,13 +226,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     ``stop_after`` ends this run after that many total steps with a checkpoint, as a time-boxed job
     would; a later ``resume`` continues exactly where it stopped (same weights, optimizer, sampling).
     """
-    if cfg.loss not in ("mse", "huber"):
-        raise ConfigError(f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
-    if cfg.drift < 0:
-        raise ConfigError(f"drift must be >= 0 (spacings per frame), got {cfg.drift}")
-    if not 0.0 <= cfg.noise_correction <= 1.0:
-        raise ConfigError(f"noise_correction must lie in [0, 1], got {cfg.noise_correction}")
-    out = Path(cfg.out)
+    out = Path(cfg.out)  # every field was checked by TrainConfig itself
     ckpt_path = out / "checkpoint.pt"
     # Nothing in OUT is touched until every check has passed: a refused run leaves the folder as it was.
     if out.exists() and not out.is_dir():
