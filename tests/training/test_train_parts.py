@@ -195,14 +195,31 @@ def test_resume_checks_name_what_differs():
         T._check_resumable(path, dict(ck, variant="gns"), c, {"latent": 8}, {"r_liquid": 0.01}, 1)
     with pytest.raises(ConfigError, match=r"latent 8 \(now 16\) \(config keys that differ: latent\);"):
         T._check_resumable(path, ck, c, {"latent": 16}, {"r_liquid": 0.01}, 1)
-    with pytest.raises(ConfigError, match=r"r_liquid 0.01 \(now 0.02\)"):
+    with pytest.raises(ConfigError, match=r"r_liquid 0.01 \(now 0.02\)") as err:
         T._check_resumable(path, ck, c, {"latent": 8}, {"r_liquid": 0.02}, 1)
+    assert "resume with the run's own settings (run/config.yaml) or start a new run in another out" in str(err.value)
+    # A setting on one side only counts; differences are joined by "; " and at most four are named.
+    with pytest.raises(ConfigError, match=r"with floor_catch True \(now None\); r_liquid 0.01 \(now 0.02\) \("):
+        T._check_resumable(path, dict(ck, graph={"r_liquid": 0.01, "floor_catch": True}), c, {"latent": 8},
+                           {"r_liquid": 0.02}, 1)
+    many = {f"k{i}": i for i in range(5)}
+    with pytest.raises(ConfigError) as err:
+        T._check_resumable(path, dict(ck, graph=many), c, {"latent": 8}, {}, 1)
+    assert "k3 3 (now None)" in str(err.value) and "k4" not in str(err.value)
+    # With the same saved config no config keys are named; without one, every key is.
+    from fluidmanip.typed_config import to_dict
+
+    with pytest.raises(ConfigError) as err:
+        T._check_resumable(path, dict(ck, config=to_dict(c)), c, {"latent": 16}, {"r_liquid": 0.01}, 1)
+    assert "latent 8 (now 16); resume with" in str(err.value)
+    with pytest.raises(ConfigError, match=r"latent 8 \(now 16\) \(config keys that differ: train, "):
+        T._check_resumable(path, {k: v for k, v in ck.items() if k != "config"}, c, {"latent": 16}, {"r_liquid": 0.01}, 1)
     T._check_resumable(path, dict(ck, graph={"g": (1.0, 2.0)}), c, {"latent": 8}, {"g": [1.0, 2.0]}, 1)  # tuple == list
     for key in ("optimizer", "step", "rng"):
         short = {k: v for k, v in ck.items() if k != key}
         with pytest.raises(ConfigError, match=f"holds no '{key}'"):
             T._check_resumable(path, short, c, {"latent": 8}, {"r_liquid": 0.01}, 1)
-    with pytest.raises(ConfigError, match=r"written by 1 process\(es\), this run has 2"):
+    with pytest.raises(ConfigError, match=r"written by 1 process\(es\), this run has 2; resume with the same number of processes"):
         T._check_resumable(path, ck, c, {"latent": 8}, {"r_liquid": 0.01}, 2)
     with pytest.raises(ConfigError, match="is at step 11, past steps = 10"):
         T._check_resumable(path, dict(ck, step=11), c, {"latent": 8}, {"r_liquid": 0.01}, 1)

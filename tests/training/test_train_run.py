@@ -132,10 +132,39 @@ def test_max_episodes_limits_the_training_data(tiny_dataset, tmp_path, monkeypat
     assert seen == [1] * 3 + [2] * 3
 
 
-def test_a_progress_bar_counts_the_steps(tiny_dataset, tmp_path, capsys):
-    T.train(small_config(tiny_dataset, tmp_path / "bar", **dict(KW, steps=2)), progress=True)
+def test_a_progress_bar_counts_the_steps_by_default(tiny_dataset, tmp_path, capsys):
+    T.train(small_config(tiny_dataset, tmp_path / "bar", **dict(KW, steps=2)))
     err = capsys.readouterr().err
     assert "train full" in err and "2/2" in err
+    T.train(small_config(tiny_dataset, tmp_path / "quiet", **dict(KW, steps=2)), progress=False)
+    assert "train full" not in capsys.readouterr().err
+
+
+def test_validation_uses_the_first_episode_of_its_file_and_is_optional(tiny_dataset, tmp_path, monkeypatch):
+    seen = []
+    real = T.validate
+    monkeypatch.setattr(T, "validate", lambda model, valid, *a: (seen.append(len(valid)), real(model, valid, *a))[1])
+    T.train(small_config(tiny_dataset, tmp_path / "v1", **dict(KW, steps=1, valid_every=1, valid_windows=1)), progress=False)
+    assert seen == [1]  # the tiny file holds 2 episodes
+    r = T.train(small_config(tiny_dataset, tmp_path / "none", **dict(KW, steps=1, valid=None, valid_every=1)), progress=False)
+    assert r.step == 1 and seen == [1]
+
+
+def test_validation_data_of_another_spacing_is_refused(tiny_dataset, tmp_path, monkeypatch):
+    from fluidmanip.data import windows
+
+    real = windows.EpisodeSet
+
+    class Coarser(real):
+        def __init__(self, paths, device="cpu", max_episodes=None):
+            super().__init__(paths, device, max_episodes)
+            if max_episodes == 1:  # the validation set
+                self.spacing = self.spacing * (1 + 1e-9)
+
+    monkeypatch.setattr(T, "EpisodeSet", Coarser)
+    with pytest.raises(ConfigError, match=r"has particle spacing .* the training data .*; validate on data of the training spacing"):
+        T.train(small_config(tiny_dataset, tmp_path / "sp", **dict(KW, steps=1)), progress=False)
+    assert not (tmp_path / "sp").exists()
 
 
 def test_validation_scores_are_logged_on_their_steps(tiny_dataset, tmp_path, monkeypatch):
@@ -160,6 +189,6 @@ def test_out_checks_refuse_the_run_before_writing(tiny_dataset, tmp_path):
     run = tmp_path / "run"
     T.train(small_config(tiny_dataset, run, **dict(KW, steps=1)), progress=False)
     before = (run / "checkpoint.pt").read_bytes()
-    with pytest.raises(ConfigError, match=r"already holds a run .*add --resume to continue it"):
+    with pytest.raises(ConfigError, match=r"already holds a run .*add --resume to continue it, or choose another out \(--set out=...\)"):
         T.train(small_config(tiny_dataset, run, **dict(KW, steps=1)), progress=False)
     assert (run / "checkpoint.pt").read_bytes() == before
