@@ -19,12 +19,15 @@ $(STAMP): pyproject.toml requirements.txt
 demo: $(STAMP)
 	$(VENV)/bin/fluidmanip demo
 
+# Two pytest workers (pytest-xdist), one per core; a test file's tests stay on one worker, so its module fixtures are
+# built once. TEST_WORKERS=0 runs everything in this process. --durations lists the slowest tests at the end.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 # The inner loop: everything but the long end-to-end runs marked `slow` (about two minutes on two cores).
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow"
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/groundtruth.py
