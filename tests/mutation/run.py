@@ -164,8 +164,8 @@ def write_report(results: dict, justified: dict) -> None:
     if not_run:
         lines += ["", f"Groups configured but not in this report (not run yet on this machine): {', '.join(not_run)}; "
                   f"`make mutants MUTANTS={','.join(not_run)}` adds them."]
-    lines += ["", "Out of scope: `fluidmanip/training/train.py` (its tests train a model: tens of seconds per mutant on two",
-              "cores), generation and the ground truth (Warp kernels; their checks are whole simulations). The tests column",
+    lines += ["", "Out of scope: generation and the ground truth (Warp kernels; their checks are whole simulations). The",
+              "`training` group's tests train tiny models (seconds per mutant, hours for the group). The tests column",
               "is what each group's run used: tests added after a run count only once the group is run again."]
     lines += ["", "## Survivors", ""]
     for name in [n for n in order if n in results]:
