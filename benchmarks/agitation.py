@@ -32,9 +32,9 @@ def main(argv=None) -> int:
     rows = {str(p): agitation_file(p) for p in args.files}
     print("| file | episode | truth at 30 / 60 / 120 / 240 | model at 30 / 60 / 120 / 240 | truth mean | model mean | ratio |")
     print("|---|---|---|---|---|---|---|")
+    fmt = lambda d: " / ".join(f"{v:.2f}" for v in d.values())  # noqa: E731
     for path, eps in rows.items():
         for name, r in eps.items():
-            fmt = lambda d: " / ".join(f"{v:.2f}" for v in d.values())  # noqa: E731
             print(f"| {Path(path).name} | {name} | {fmt(r['truth'])} | {fmt(r['predicted'])} | {r['truth_mean']:.2f} | "
                   f"{r['predicted_mean']:.2f} | {r['ratio']:.1f} |")
     if args.out:
