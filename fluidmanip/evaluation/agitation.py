@@ -28,16 +28,17 @@ def agitation_file(path: str | Path, frames: tuple[int, ...] = (30, 60, 120, 240
     """Agitation of every episode of a rollout file (``predicted`` beside the ground truth ``positions``) in the
     body frame of its first kinematic object, in mm / frame: both curves' values at ``frames`` (the step into
     that frame, averaged over 5 frames around it), their means over all predicted frames, and the ratio of the
-    means (1 for a model that churns as much as the ground truth)."""
-    import h5py
-
+    means (1 for a model that churns as much as the ground truth). Only complete episodes count; a file that
+    is not a rollout file, or has nothing to score, raises DataError."""
+    from fluidmanip.data import episodes as episode_format
     from fluidmanip.graph.build import HISTORY
+    from fluidmanip.rollout import check_rollout_file, open_rollouts
 
+    check_rollout_file(path)
     out = {}
-    with h5py.File(path, "r") as f:
-        for name, g in sorted(f["episodes"].items()):
-            if "predicted" not in g:
-                continue
+    with open_rollouts(path) as f:
+        for name in episode_format.complete_episodes(f):
+            g = f["episodes"][name]
             kin = [k for k, v in enumerate(g.attrs["object_kinematic"]) if bool(v)]
             if not kin:
                 continue

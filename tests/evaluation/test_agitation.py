@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from fluidmanip.evaluation.agitation import agitation, agitation_file
+from fluidmanip.errors import DataError
 from fluidmanip.geometry import pose as pose_math
+from fluidmanip.rollout import ROLLOUT_FORMAT
 
 T, N = 40, 25
 
@@ -44,13 +46,13 @@ def _rollout_file(path, rng):
     still = np.stack([pose_math.apply(p, body) for p in poses])
     churn = still + rng.normal(scale=0.002, size=still.shape)
     with h5py.File(path, "w") as f:
-        for name, pred in (("00000", churn), ("00001", still)):
+        f.attrs["format"] = ROLLOUT_FORMAT
+        for name, pred in (("00000", churn), ("00001", still), ("00002", churn)):
             g = f.create_group(f"episodes/{name}")
             g["positions"], g["predicted"] = still, pred
             g["poses"] = np.stack([np.stack([pose_math.make_pose([0, 0, 0]), p]) for p in poses])  # floor, then jug
             g.attrs["object_kinematic"] = [False, True]
-        g = f.create_group("episodes/00002")  # ground truth only: skipped
-        g["positions"] = still
+            g.attrs["complete"] = name != "00002"  # an episode cut short by an interrupted run: skipped
     return path
 
 
@@ -62,6 +64,14 @@ def test_a_rollout_files_episodes_compare_prediction_and_truth(tmp_path, rng):
     # Independent noise of 2 mm per axis: a displacement of sqrt(2 * 3) * 2 mm RMS.
     assert churn["predicted_mean"] == pytest.approx(2.0 * np.sqrt(6.0), rel=0.1)
     assert set(churn["predicted"]) == {10, 30} and churn["ratio"] > 1e6
+
+
+def test_a_file_that_is_not_a_rollout_file_is_refused(tmp_path, rng):
+    path = _rollout_file(tmp_path / "r.h5", rng)
+    with h5py.File(path, "a") as f:
+        del f.attrs["format"]
+    with pytest.raises(DataError, match="not a fluidmanip rollout file"):
+        agitation_file(path)
 
 
 def test_the_benchmark_prints_and_writes_the_table(tmp_path, rng, capsys):
