@@ -48,13 +48,29 @@ class FullModel(nn.Module):
             position corrections (pressure along ``d_ij``, weighted by ``lambda_i + lambda_j``; XSPH
             viscosity along ``u_ij``). Needs the invariant ll features (``ll_dim`` 7); the node part of
             ``linear_skip`` (a per-particle term, which no pair cancels) is then left out.
+        wall_force: with ``pairwise``, the form of ``w_ik``. ``"free"``: any vector the edge's latent decodes to.
+            ``"normal"``: ``sigma (gamma n + delta_t u_t + delta_n u_n)``, ``n`` the unit normal from the wall
+            to the particle (read off the offset to the closest point and the signed distance, so it also
+            points out of the solid for a particle inside it), ``u_t`` / ``u_n`` the tangential and normal
+            parts of the surface's coming displacement relative to the particle, scalars ``gamma, delta``
+            from the latent and ``sigma`` the targets' mean standard deviation. A wall then pushes only
+            along its normal and drags only against relative sliding: it cannot hold liquid still on a
+            slope, as a free vector within the contact band (2.4 spacings, most of a small jug's liquid)
+            can. Needs the invariant, signed ``ol`` features (``ol_dim`` 12); the ``ol`` part of
+            ``linear_skip`` (a free vector) is then left out too.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
-                 pairwise: bool = False):
+                 pairwise: bool = False, wall_force: str = "free"):
         super().__init__()
+        if wall_force not in ("free", "normal"):
+            raise ValueError(f"wall_force must be 'free' or 'normal', got {wall_force!r}")
+        if wall_force == "normal" and not (pairwise and ol_dim == 12):
+            raise ValueError("wall_force 'normal' needs pairwise decoding and the invariant, signed liquid-object "
+                             f"features (ol_dim 12), got pairwise={pairwise}, ol_dim {ol_dim}")
+        self.wall_force = wall_force
         if pairwise and ll_dim != 7:
             raise ValueError("pairwise decoding needs the invariant liquid-liquid features (ll_dim 7: offset, distance, "
                              f"relative velocity), got ll_dim {ll_dim}")
@@ -95,14 +111,16 @@ class FullModel(nn.Module):
                 del self.edge_enc[k], self.in_norm[k]
         if pairwise:
             self.pair_decoder = MLP(latent + 1, 2, latent, layers, norm=False)  # (alpha, beta) of a pair
-            self.wall_decoder = MLP(latent, 3, latent, layers, norm=False)  # w_ik of a liquid-object edge
+            # w_ik of a liquid-object edge ("normal": its gamma, delta_t, delta_n)
+            self.wall_decoder = MLP(latent, 3, latent, layers, norm=False)
         else:
             self.decoder = MLP(latent, 3, latent, layers, norm=False)
         self.skip = None
         if linear_skip:
             # "liquid" before "ol": the parameters' order is the optimizer state's order in checkpoints
             parts = {} if pairwise else {"liquid": nn.Linear(liquid_dim, 3, bias=False)}
-            parts["ol"] = nn.Linear(ol_dim, 3, bias=False)
+            if wall_force == "free":
+                parts["ol"] = nn.Linear(ol_dim, 3, bias=False)
             self.skip = nn.ModuleDict(parts)
             for lin in self.skip.values():
                 nn.init.zeros_(lin.weight)
@@ -139,8 +157,10 @@ class FullModel(nn.Module):
                 e[k] = e[k] + de
         n_l = v["liquid"].shape[0]
         if self.pairwise:
-            out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + \
-                scatter_sum(self.wall_decoder(e["ol"]), idx["ol"][0], n_l)
+            walls = self.wall_decoder(e["ol"])
+            if self.wall_force == "normal":
+                walls = self._normal_walls(g, walls)
+            out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + scatter_sum(walls, idx["ol"][0], n_l)
             # The sums above are accelerations in target standard deviations; the normalized target is
             # (a - mean) / std, so the mean enters as one constant shift (which no pair has to cancel).
             out = out - self.target.mean / self.target.std
@@ -149,8 +169,21 @@ class FullModel(nn.Module):
         if self.skip is not None:
             if "liquid" in self.skip:
                 out = out + self.skip["liquid"](x_nodes["liquid"])
-            out = out + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
+            if "ol" in self.skip:
+                out = out + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
         return out
+
+    def _normal_walls(self, g: Graph, coef: torch.Tensor) -> torch.Tensor:
+        """``[E, 3]`` normalized wall forces ``sigma (gamma n + delta_t u_t + delta_n u_n) / std`` of the liquid-object
+        edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``)."""
+        raw = g.edges["ol"][2]  # [c - p, c - com, |c - p|, |c - com|, coming relative displacement, signed distance]
+        out_of_solid = torch.where(raw[:, 11:12] < 0, 1.0, -1.0).to(raw.dtype)  # inside: the way out is towards c
+        n = out_of_solid * raw[:, :3] / raw[:, 6:7].clamp_min(1e-12)  # unit, from the wall into the liquid
+        u = raw[:, 8:11] / self.in_norm["ol"].std[8:11].mean()  # one scale for all axes keeps the split exact
+        u_n = (u * n).sum(-1, keepdim=True) * n
+        sigma = self.target.std.mean()
+        # Built in one isotropic scale and only then divided by the per-axis std, so a normal force stays normal.
+        return sigma * (coef[:, :1] * n + coef[:, 1:2] * (u - u_n) + coef[:, 2:3] * u_n) / self.target.std
 
     def _pair_forces(self, g: Graph, v: torch.Tensor, x_ll: torch.Tensor, idx: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
         """``[N, 3]`` sums over each particle's neighbours of ``alpha_ij d_ij + beta_ij u_ij`` (antisymmetric in ij)."""

@@ -85,7 +85,30 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args["linear_skip"] = True
     if cfg.pairwise:
         args["pairwise"] = True
+    if cfg.wall_force != "free":
+        args["wall_force"] = cfg.wall_force
     return args
+
+
+def warm_start(model: torch.nn.Module, path: str | Path, variant: str, apply: bool = True) -> tuple[int, int]:
+    """Copy into ``model`` (of registry name ``variant``) the tensors (weights and normalizer statistics) of
+    checkpoint ``path`` that match by name and shape; the others keep their fresh values (``apply=False`` only
+    checks). Returns (copied, left fresh); DataError for a file that is no checkpoint, ConfigError for one of
+    another variant or one that shares no tensor with the model."""
+    saved = checkpoint.load(path)
+    if not isinstance(saved.get("model"), dict):
+        raise ConfigError(f"init_from: {path} holds no model weights; name a checkpoint written by `fluidmanip train`")
+    if saved.get("variant") != variant:
+        raise ConfigError(f"init_from: {path} holds a {saved.get('variant')!r} model, this run trains {variant!r}; "
+                          "warm-start from a checkpoint of the same model")
+    own = model.state_dict()
+    same = {k: v for k, v in saved["model"].items() if k in own and tuple(v.shape) == tuple(own[k].shape)}
+    if not same:
+        raise ConfigError(f"init_from: {path} shares no tensor of the same name and shape with this {type(model).__name__}; "
+                          "warm-start from a checkpoint of the same model family and width")
+    if apply:
+        model.load_state_dict(same, strict=False)
+    return len(same), len(own) - len(same)
 
 
 def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int, t: int, unroll: int, noise_std: float,
@@ -248,6 +271,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     ckpt = checkpoint.load(ckpt_path) if resume else None
     if ckpt is not None:
         _check_resumable(ckpt_path, ckpt, cfg, model_args, asdict(settings), world)
+    elif cfg.init_from is not None:
+        warm_start(build_model(cfg.model, **model_args), cfg.init_from, cfg.model, apply=False)  # refused before OUT is touched
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(ckpt_path)
@@ -276,6 +301,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed,
                         target_shift=settings.gravity, noise_correction=cfg.noise_correction,
                         drift_std=cfg.drift * episodes.spacing)
+        if cfg.init_from is not None:
+            # After the fit: the normalizers the warm weights were trained with replace the fresh statistics.
+            copied, fresh = warm_start(model, cfg.init_from, cfg.model)
+            if rank == 0 and progress:
+                print(f"init_from {cfg.init_from}: {copied} tensors copied, {fresh} fresh")
     train_model = model
     if world > 1:
         for buf in model.buffers():  # every rank uses rank 0's statistics

@@ -23,6 +23,7 @@ class TrainConfig:
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
     pairwise: bool = False  # full / ablated: accelerations decoded as pair forces (equal and opposite) plus wall forces, so a splash in flight falls at the given gravity (needs invariant_features)
+    wall_force: str = "free"  # pairwise: "free" (a wall force is any vector its edge decodes to) or "normal" (along the wall's normal plus drag against relative motion, so walls cannot hold liquid on a slope; needs signed_walls)
     linear_skip: bool = False  # full / ablated: a linear map of the normalized node and liquid-object features added to the output
     r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
@@ -52,6 +53,7 @@ class TrainConfig:
     valid_every: int = 500  # steps between validations (0: never)
     valid_windows: int = 20  # windows in the one-step validation error
     valid_rollout_frames: int = 40  # frames of the validation rollout
+    init_from: str | None = None  # a checkpoint whose weights and normalizers start a new run (tensors of the same name and shape; the rest start fresh, the optimizer and step count at 0)
     max_episodes: int | None = None  # cap on training episodes loaded (None: all)
     device: str = "cpu"  # torch device; under torchrun each rank takes cuda:LOCAL_RANK when this is "cuda"
 
@@ -82,6 +84,10 @@ class TrainConfig:
              "pairwise decodes along the invariant relative velocities; set invariant_features: true")
         need(not self.pairwise or self.gravity_given,
              "pairwise forces cancel within the liquid, so gravity must be given; set gravity_given: true")
+        need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
+        need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
+             "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "
+             "pairwise: true and signed_walls: true")
         need(self.acceleration_lags is None or 0 <= self.acceleration_lags <= _MAX_LAGS,
              f"acceleration_lags must lie in 0 .. {_MAX_LAGS} (the model's history), got {self.acceleration_lags}")
         need(self.acceleration_lags is None or self.invariant_features,

@@ -131,3 +131,74 @@ def test_pair_and_wall_decoders_have_the_processor_width_and_depth_and_no_norm(l
         lin = [mod for mod in dec.modules() if isinstance(mod, torch.nn.Linear)]
         assert [(l.in_features, l.out_features) for l in lin] == [(d_in, 8)] + [(8, 8)] * (layers - 1) + [(8, d_out)]
         assert not any(isinstance(mod, torch.nn.LayerNorm) for mod in dec.modules())
+
+
+def _slab_scene(rng, tilt: float = 0.0, n: int = 30):
+    """A cluster resting on a slab whose top face is tilted by ``tilt`` rad about the x axis, the liquid pushed
+    into it (some particles inside the solid)."""
+    slab = trimesh.creation.box([0.2, 0.2, 0.02])
+    slab.apply_translation([0, 0, -0.0175])
+    slab.apply_transform(trimesh.transformations.rotation_matrix(tilt, [1, 0, 0]))
+    return _cluster(rng, n=n, walls=(slab,)), slab
+
+
+def _normals(slab, p):
+    """Unit normals from the slab to points ``p`` ``[E, 3]`` (out of the solid for points inside it)."""
+    closest, _, tri = trimesh.proximity.closest_point(slab, p)
+    return torch.tensor(slab.face_normals[tri])
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.5])
+def test_normal_walls_push_along_the_normal_and_drag_against_sliding(rng, tilt):
+    """``wall_force: normal`` with the decoder's (gamma, delta_t, delta_n) fixed: each edge's force, brought back to
+    m / frame^2, is gamma along the slab's face normal plus the deltas times the tangential and normal parts of the
+    surface's relative displacement, all times one scale; the normal is re-derived from the mesh."""
+    (x, poses, meshes), slab = _slab_scene(rng, tilt)
+    g = _graph(x, poses, meshes)
+    m = _model(True, wall_force="normal")
+    assert "ol" not in (m.skip or {})
+    recv = g.edges["ol"][0]
+    assert recv.numel() > 5
+    inside = g.edges["ol"][2][:, 11] < 0
+    assert inside.any() and (~inside).any()  # both sides of the face are exercised
+    n = _normals(slab, x[-1, recv].numpy())
+    rel = g.edges["ol"][2][:, 8:11] / m.in_norm["ol"].std[8:11].mean()
+    rel_n = (rel * n).sum(-1, keepdim=True) * n
+    sigma = m.target.std.mean()
+    for coef, want in (((1.0, 0.0, 0.0), n), ((0.0, 1.0, 0.0), rel - rel_n), ((0.0, 0.0, 1.0), rel_n)):
+        c = torch.tensor(coef, dtype=torch.float64)
+        m.wall_decoder._forward_hooks.clear()
+        m.wall_decoder.register_forward_hook(lambda mod, inp, out, c=c: c.expand_as(out).clone())
+        m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+        got = m.target.std * (m(g).detach() + m.target.mean / m.target.std)  # the walls' share, m / frame^2
+        expect = torch.zeros_like(got).index_add_(0, recv, sigma * want)
+        torch.testing.assert_close(got, expect, atol=1e-9, rtol=1e-6)
+
+
+def test_a_normal_wall_cannot_hold_a_particle_on_a_slope(rng):
+    """Whatever the weights, a still particle on a tilted face (no relative motion) feels wall forces along the
+    face normal only, so gravity's component along the slope is left unbalanced; a free wall force has a
+    tangential part."""
+    (x, poses, meshes), slab = _slab_scene(rng, 0.5)
+    x = x[-1:].expand(6, *x.shape[1:]).clone()  # at rest: no relative displacement
+    g = _graph(x, poses, meshes)
+    recv = g.edges["ol"][0]
+    n = _normals(slab, x[-1, recv].numpy())
+    for wall_force, tangential in (("normal", False), ("free", True)):
+        m = _model(True, wall_force=wall_force, seed=3)
+        m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+        a = m.target.std * (m(g).detach() + m.target.mean / m.target.std)
+        per = a[torch.unique(recv)]
+        assert per.abs().max() > 1e-6
+        touched = torch.unique(recv)
+        one = torch.tensor([int((recv == k).sum()) == 1 for k in touched])  # particles with a single wall edge
+        nk = torch.stack([n[recv == k][0] for k in touched])
+        t_part = (per - (per * nk).sum(-1, keepdim=True) * nk)[one]
+        assert (t_part.norm(dim=-1).max() > 1e-6 * per.norm(dim=-1).max()) == tangential
+
+
+def test_normal_walls_need_pairwise_and_the_signed_features():
+    with pytest.raises(ValueError, match="ol_dim 12"):
+        build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=11, pairwise=True, wall_force="normal")
+    with pytest.raises(ValueError, match="free' or 'normal"):
+        build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True, wall_force="glue")

@@ -69,3 +69,44 @@ def test_full_model_registers_its_skip_maps_in_the_saved_order():
     names = [n for n, _ in build_model("full", latent=8, steps=1, linear_skip=True).named_parameters()
              if n.startswith("skip.")]
     assert names == ["skip.liquid.weight", "skip.ol.weight"]
+
+
+def test_init_from_starts_a_new_run_from_a_checkpoints_matching_tensors(tiny_dataset, tmp_path, monkeypatch):
+    """A warm start copies every tensor of the same name and shape (weights and normalizers), leaves the others
+    fresh, starts the optimizer and the step count at 0, and refuses a checkpoint it shares nothing with before
+    writing anything."""
+    import pytest
+
+    from fluidmanip.errors import ConfigError
+    from fluidmanip.training.train import warm_start
+
+    kw = dict(latent=8, processor_steps=1, batch_size=1, stats_samples=2, checkpoint_every=1, valid_every=0, log_every=1)
+    a = train(small_config(tiny_dataset, tmp_path / "a", steps=2, **kw), progress=False)
+    saved = checkpoints.load(a.checkpoint)["model"]
+    calls = counting_optimizer_steps(monkeypatch)
+    seen = {}
+    real = warm_start
+
+    def spy(model, path, variant, apply=True):
+        out = real(model, path, variant, apply)
+        if apply:
+            seen.update({k: v.clone() for k, v in model.state_dict().items()})
+        return out
+
+    monkeypatch.setattr("fluidmanip.training.train.warm_start", spy)
+    # One processor block more: the second block's tensors have no counterpart and stay fresh.
+    b = train(small_config(tiny_dataset, tmp_path / "b", steps=1, init_from=str(a.checkpoint),
+                           **{**kw, "processor_steps": 2}), progress=False)
+    assert b.step == 1 and len(calls) == 1
+    copied = [k for k in seen if k in saved and saved[k].shape == seen[k].shape]
+    assert any(k.startswith("blocks.0.") for k in copied) and any(k.startswith("in_norm.") for k in copied)
+    for k in copied:
+        assert torch.equal(seen[k], saved[k]), k
+    assert any(k.startswith("blocks.1.") and k not in saved for k in seen)
+    assert float(checkpoints.load(b.checkpoint)["optimizer"]["state"][0]["step"]) == 1
+    with pytest.raises(ConfigError, match="holds a 'full' model, this run trains 'gns'"):
+        train(small_config(tiny_dataset, tmp_path / "c", steps=1, init_from=str(a.checkpoint), model="gns",
+                           **kw), progress=False)
+    with pytest.raises(ConfigError, match="shares no tensor"):
+        warm_start(torch.nn.Linear(2, 2), a.checkpoint, "full")
+    assert not (tmp_path / "c").exists()

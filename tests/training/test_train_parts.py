@@ -77,6 +77,16 @@ def test_model_sizes_follow_the_features():
     assert args(density_feature=True)["liquid_dim"] == 3 * HISTORY + 1  # absolute velocities and the density
     assert args(linear_skip=True)["linear_skip"] is True
     assert args(invariant_features=True, gravity_given=True, pairwise=True)["pairwise"] is True
+    assert "wall_force" not in args(invariant_features=True, gravity_given=True, pairwise=True)
+    assert args(invariant_features=True, gravity_given=True, pairwise=True, signed_walls=True,
+                wall_force="normal")["wall_force"] == "normal"
+
+
+def test_normal_walls_need_pairwise_and_signed_walls():
+    with pytest.raises(ValueError, match="set pairwise: true and signed_walls: true"):
+        cfg(invariant_features=True, gravity_given=True, pairwise=True, wall_force="normal")
+    with pytest.raises(ValueError, match="wall_force must be 'free' or 'normal'"):
+        cfg(wall_force="sticky")
 
 
 class _Episodes:
