@@ -40,6 +40,8 @@ class GraphSettings:
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface (negative inside the solid)
     floor_catch: bool = False  # a particle below a floor's top face keeps an edge to the floor whatever its depth
     acceleration_lags: int | None = None  # invariant: the newest accelerations kept as liquid features (None: all H - 1)
+    head_radius: float | None = None  # with gravity: the liquid above each particle, columns of this radius (m), as a liquid feature
+    head_norm: float = 1.0  # the column weight of one lattice layer (head in layers)
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -49,7 +51,8 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
         return build_baseline_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_edges)
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
-                       settings.density_rest, settings.signed_walls, settings.floor_catch, settings.acceleration_lags)
+                       settings.density_rest, settings.signed_walls, settings.floor_catch, settings.acceleration_lags,
+                       settings.head_radius, settings.head_norm)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

@@ -154,6 +154,8 @@ def build_graph(
     signed_walls: bool = False,
     floor_catch: bool = False,
     acceleration_lags: int | None = None,
+    head_radius: float | None = None,
+    head_norm: float = 1.0,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -192,6 +194,10 @@ def build_graph(
             (None: all H - 1). At 0 a particle sees its motion only relative to its neighbours (``ll``) and
             the walls (``ol``): a lone drop's features are then empty, so its predicted acceleration is
             the same whatever it did before, and an acceleration cannot feed on its own history.
+        head_radius: with ``gravity``, a last liquid feature: the liquid above each particle, in layers (see
+            :func:`liquid_head`), with columns of this radius (m) and ``head_norm`` the column weight of one
+            lattice layer. The hydrostatic pressure a particle must bear grows with it, and no neighbourhood of a
+            few spacings shows it: the ground truth's resting liquid is not measurably denser at the bottom.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -215,6 +221,10 @@ def build_graph(
         r2 = ((x[send] - x[recv]) ** 2).sum(-1) / (r_liquid * r_liquid)
         rho = 1.0 + scatter_add_1d(torch.clamp(1.0 - r2, min=0.0) ** 3, recv, x.shape[0])
         liquid = torch.cat([liquid, (rho / density_rest - 1.0)[:, None]], -1)
+    if head_radius is not None:
+        if gravity is None:
+            raise ValueError("head_radius needs the given gravity (its direction is 'down')")
+        liquid = torch.cat([liquid, liquid_head(x, gravity.to(dtype), head_radius, head_norm)[:, None]], -1)
     reach = torch.linalg.norm(vel[-1], dim=-1) if contact_growth else None
 
     pose_now = poses[-1]  # [Q, 7], pose at t+1
@@ -303,6 +313,32 @@ def build_graph(
     nodes = {"liquid": liquid, "object": obj_feat, "mesh": mesh_feat}
     return Graph(nodes, {"ll": ll, "ol": ol, "om": om, "mo": mo},
                  {k: [v.shape[0]] for k, v in nodes.items()})
+
+
+def liquid_head(x: torch.Tensor, gravity: torch.Tensor, radius: float, norm: float, chunk: int = 1024) -> torch.Tensor:
+    """``[N]`` the liquid above each particle of ``x`` ``[N, 3]`` (m), in lattice layers: the sum over particles j of
+    ``(1 - r_perp^2 / radius^2)^2`` (their distance ``r_perp`` from i's vertical axis, against ``gravity`` ``[3]``)
+    times a ramp from 0 at i's height to 1 half a radius above it, divided by ``norm``. Continuous in the
+    positions (the ramp, not a step), the same under translations and turns about the vertical."""
+    up = -gravity / torch.linalg.norm(gravity)
+    out = x.new_zeros(x.shape[0])
+    for a in range(0, x.shape[0], chunk):
+        d = x[None, :, :] - x[a:a + chunk, None, :]  # [C, N, 3] offsets from i to j
+        dz = (d * up).sum(-1)
+        r2 = ((d * d).sum(-1) - dz * dz).clamp_min(0.0) / (radius * radius)
+        w = torch.clamp(1.0 - r2, min=0.0) ** 2 * torch.clamp(dz / (0.5 * radius), 0.0, 1.0)
+        out[a:a + chunk] = w.sum(1)
+    return out / norm
+
+
+def lattice_column(radius_spacings: float) -> float:
+    """:func:`liquid_head`'s weight of one layer of a cubic lattice (one spacing above a site), columns of
+    ``radius_spacings`` spacings: a resting liquid reads its depth in layers."""
+    m = int(np.ceil(radius_spacings))
+    g = np.arange(-m, m + 1)
+    r2 = (np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2) ** 2).sum(-1) / radius_spacings**2
+    ramp = min(1.0 / (0.5 * radius_spacings), 1.0)
+    return float(np.sum(np.clip(1.0 - r2, 0.0, None) ** 2) * ramp)
 
 
 def scatter_add_1d(src: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:

@@ -51,14 +51,17 @@ def _device(cfg: TrainConfig) -> torch.device:
     return torch.device(cfg.device)
 
 
+HEAD_RADIUS = 1.5  # head_feature's column radius in spacings (one lattice layer weighs 2.28 there)
+
+
 def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, float, float] | None = None) -> GraphSettings:
     """Graph settings of a run on data of ``spacing`` (m) whose gravity per frame^2 is ``gravity_frame`` (m)."""
     graph = dict(get_variant(cfg.model).graph)
     if (cfg.invariant_features or cfg.contact_growth or cfg.density_feature or cfg.signed_walls or cfg.linear_skip
-            or cfg.floor_catch or cfg.pairwise) and graph.get("kind") == "baseline":
-        raise ConfigError(f"invariant_features, contact_growth, density_feature, signed_walls, floor_catch, pairwise and linear_skip apply to the full and ablated models, "
+            or cfg.floor_catch or cfg.pairwise or cfg.head_feature) and graph.get("kind") == "baseline":
+        raise ConfigError(f"invariant_features, contact_growth, density_feature, head_feature, signed_walls, floor_catch, pairwise and linear_skip apply to the full and ablated models, "
                           f"not {cfg.model!r}")
-    from fluidmanip.graph.build import lattice_density
+    from fluidmanip.graph.build import lattice_column, lattice_density
 
     if cfg.gravity_given and gravity_frame is None:
         raise ConfigError("gravity_given needs the data's gravity and frame time")
@@ -67,7 +70,9 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          contact_growth=cfg.contact_growth, gravity=gravity_frame if cfg.gravity_given else None,
                          density_rest=lattice_density(cfg.r_liquid) if cfg.density_feature else None,
                          signed_walls=cfg.signed_walls, floor_catch=cfg.floor_catch,
-                         acceleration_lags=cfg.acceleration_lags, **graph)
+                         acceleration_lags=cfg.acceleration_lags,
+                         head_radius=HEAD_RADIUS * spacing if cfg.head_feature else None,
+                         head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -80,6 +85,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         lags = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
         args.update(liquid_dim=3 * lags, ll_dim=7)
     if settings.density_rest is not None:
+        args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
+    if settings.head_radius is not None:
         args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
     if cfg.linear_skip:
         args["linear_skip"] = True
