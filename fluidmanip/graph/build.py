@@ -332,13 +332,13 @@ def liquid_head(x: torch.Tensor, gravity: torch.Tensor, radius: float, norm: flo
 
 
 def lattice_column(radius_spacings: float) -> float:
-    """:func:`liquid_head`'s weight of one layer of a cubic lattice (one spacing above a site), columns of
-    ``radius_spacings`` spacings: a resting liquid reads its depth in layers."""
+    """:func:`liquid_head`'s weight of one layer of a cubic lattice, columns of ``radius_spacings`` spacings, without
+    the ramp: up to 2 spacings (the ramp is then 1 at one spacing above) a resting liquid reads its depth in layers;
+    wider columns weigh the first layer above by the ramp (2/3 at 3 spacings)."""
     m = int(np.ceil(radius_spacings))
     g = np.arange(-m, m + 1)
     r2 = (np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2) ** 2).sum(-1) / radius_spacings**2
-    ramp = min(1.0 / (0.5 * radius_spacings), 1.0)
-    return float(np.sum(np.clip(1.0 - r2, 0.0, None) ** 2) * ramp)
+    return float(np.sum(np.clip(1.0 - r2, 0.0, None) ** 2))
 
 
 def scatter_add_1d(src: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:

@@ -29,6 +29,35 @@ def test_a_resting_lattice_reads_its_depth_in_layers():
     np.testing.assert_allclose(hx[:, 2, 3].numpy(), [0, 1, 2, 3, 4, 5], atol=1e-12)
 
 
+def _head_by_hand(x, up, radius):
+    """The head of every particle, pair by pair."""
+    x = x.numpy()
+    out = np.zeros(len(x))
+    for i in range(len(x)):
+        for j in range(len(x)):
+            d = x[j] - x[i]
+            dz = float(d @ up)
+            r2 = (float(d @ d) - dz * dz) / radius**2
+            out[i] += max(1.0 - r2, 0.0) ** 2 * min(max(dz / (0.5 * radius), 0.0), 1.0)
+    return out
+
+
+def test_every_particles_head_is_the_sum_over_the_particles_above_it(rng):
+    x = torch.tensor(rng.uniform(-2 * S, 2 * S, (40, 3)))
+    x[0] = torch.tensor([0.0, 0.0, -2.5 * S], dtype=torch.float64)  # the first particle, under the others
+    got = liquid_head(x, DOWN, 1.5 * S, 2.0, chunk=16)  # several chunks, the first one included
+    np.testing.assert_allclose(got.numpy(), _head_by_hand(x, np.array([0.0, 0.0, 1.0]), 1.5 * S) / 2.0, atol=1e-12)
+    assert got[0] > 1.0 and (got > 0).sum() > 20
+
+
+@pytest.mark.parametrize("radius, first", [(2.0, 1.0), (3.0, 2.0 / 3.0)])
+def test_wider_columns_weigh_the_first_layer_by_the_ramp(radius, first):
+    g = torch.arange(9, dtype=torch.float64)
+    x = torch.stack(torch.meshgrid(g, g, g[:5], indexing="ij"), -1).reshape(-1, 3) * S
+    h = liquid_head(x, DOWN, radius * S, lattice_column(radius)).reshape(9, 9, 5)
+    np.testing.assert_allclose(h[4, 4, :].numpy(), [first + 3, first + 2, first + 1, first, 0.0], atol=1e-12)
+
+
 def test_head_ignores_translation_and_turns_about_the_vertical_and_is_continuous(rng):
     x = _lattice() + torch.tensor(rng.normal(scale=0.1 * S, size=(216, 3)))
     h = liquid_head(x, DOWN, 1.5 * S, 2.0)
