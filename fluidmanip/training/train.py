@@ -102,11 +102,9 @@ def warm_start(model: torch.nn.Module, path: str | Path, variant: str, apply: bo
     checkpoint ``path`` that match by name and shape; the others keep their fresh values (``apply=False`` only
     checks). Returns (copied, left fresh); DataError for a file that is no checkpoint, ConfigError for one of
     another variant or one that shares no tensor with the model."""
-    saved = checkpoint.load(path)
-    if not isinstance(saved.get("model"), dict):
-        raise ConfigError(f"init_from: {path} holds no model weights; name a checkpoint written by `fluidmanip train`")
-    if saved.get("variant") != variant:
-        raise ConfigError(f"init_from: {path} holds a {saved.get('variant')!r} model, this run trains {variant!r}; "
+    saved = checkpoint.load(path)  # refuses a file without model weights, variant or sizes
+    if saved["variant"] != variant:
+        raise ConfigError(f"init_from: {path} holds a {saved['variant']!r} model, this run trains {variant!r}; "
                           "warm-start from a checkpoint of the same model")
     own = model.state_dict()
     same = {k: v for k, v in saved["model"].items() if k in own and tuple(v.shape) == tuple(own[k].shape)}

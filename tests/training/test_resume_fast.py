@@ -47,7 +47,7 @@ def test_resume_refuses_optimizer_moments_in_another_order(tiny_dataset, tmp_pat
     instead of failing inside ``Adam.step``."""
     import pytest
 
-    from fluidmanip.errors import ConfigError
+    from fluidmanip.errors import ConfigError, DataError
 
     cfg = small_config(tiny_dataset, tmp_path / "run", latent=8, processor_steps=1, steps=2, batch_size=1,
                        stats_samples=2, checkpoint_every=1, valid_every=0, log_every=1)
@@ -77,7 +77,7 @@ def test_init_from_starts_a_new_run_from_a_checkpoints_matching_tensors(tiny_dat
     writing anything."""
     import pytest
 
-    from fluidmanip.errors import ConfigError
+    from fluidmanip.errors import ConfigError, DataError
     from fluidmanip.training.train import warm_start
 
     kw = dict(latent=8, processor_steps=1, batch_size=1, stats_samples=2, checkpoint_every=1, valid_every=0, log_every=1)
@@ -87,11 +87,14 @@ def test_init_from_starts_a_new_run_from_a_checkpoints_matching_tensors(tiny_dat
     seen = {}
     real = warm_start
 
-    def spy(model, path, variant, apply=True):
-        out = real(model, path, variant, apply)
-        if apply:
+    def spy(model, *args, **kwargs):  # the call exactly as train makes it, defaults included
+        out = real(model, *args, **kwargs)
+        if kwargs.get("apply", args[2] if len(args) > 2 else True):
             seen.update({k: v.clone() for k, v in model.state_dict().items()})
+            seen_counts.append(out)
         return out
+
+    seen_counts = []
 
     monkeypatch.setattr("fluidmanip.training.train.warm_start", spy)
     # One processor block more: the second block's tensors have no counterpart and stay fresh.
@@ -103,10 +106,14 @@ def test_init_from_starts_a_new_run_from_a_checkpoints_matching_tensors(tiny_dat
     for k in copied:
         assert torch.equal(seen[k], saved[k]), k
     assert any(k.startswith("blocks.1.") and k not in saved for k in seen)
+    assert seen_counts == [(len(copied), len(seen) - len(copied))]  # (copied, left fresh)
     assert float(checkpoints.load(b.checkpoint)["optimizer"]["state"][0]["step"]) == 1
     with pytest.raises(ConfigError, match="holds a 'full' model, this run trains 'gns'"):
         train(small_config(tiny_dataset, tmp_path / "c", steps=1, init_from=str(a.checkpoint), model="gns",
                            **kw), progress=False)
     with pytest.raises(ConfigError, match="shares no tensor"):
         warm_start(torch.nn.Linear(2, 2), a.checkpoint, "full")
+    torch.save({"step": 2}, tmp_path / "no-weights.pt")
+    with pytest.raises(DataError, match="no-weights.pt is not a fluidmanip checkpoint"):
+        warm_start(torch.nn.Linear(2, 2), tmp_path / "no-weights.pt", "full")
     assert not (tmp_path / "c").exists()
