@@ -92,7 +92,8 @@ def test_train_command(tiny_dataset, tmp_path):
 @pytest.mark.slow
 @pytest.mark.skipif(not DEMO_CHECKPOINT.is_file(), reason="the shipped demo model is not built yet")
 def test_demo_with_the_shipped_model(tmp_path):
-    r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "16", "--no-video")
+    # 30 frames: the pour has begun (the liquid moves 46 mm), so standing still is no longer near the truth.
+    r = cli("demo", "--out", tmp_path / "demo-out", "--frames", "30", "--no-video")
     report = json.loads(r.stdout[r.stdout.index("{"):])
     assert report["particles"] > 500 and 0.0 < report["chamfer_mm"] < report["references_mm"]["static"]  # bounded in test_demo_model.py
     # The learned number beside the best trivial predictor's and the chaos floor's, printed and in the report.

@@ -1,8 +1,8 @@
 """The shipped demo model's accuracy on a fixed short episode: the held-out pour's first 30 frames.
 
-Its Chamfer distance there is 2.05 mm averaged over the 30 frames and 5.32 mm at the last frame (the copied
+Its Chamfer distance there is 2.15 mm averaged over the 30 frames and 3.51 mm at the last frame (the copied
 frames 0..5 included, as the demo reports it). The same network with the liquid-liquid offsets reversed gives
-7.18 mm and 24.6 mm on the same frames, so the bounds below (about 22 % and 32 % above the shipped model's
+39.2 mm and 115.9 mm on the same frames, so the bounds below (about 21 % and 31 % above the shipped model's
 values; the rollout is deterministic on a CPU, the margins absorb a change of thread count) catch such a
 bug. Retraining the demo model means measuring these two numbers again.
 """
@@ -15,7 +15,7 @@ from fluidmanip.typed_config import to_dict
 from fluidmanip.demo import DEMO_CHECKPOINT, DEMO_SEED, held_out_pour
 
 FRAMES = 30
-MEAN_MM, LAST_MM = 2.5, 7.0
+MEAN_MM, LAST_MM = 2.6, 4.6
 
 
 @pytest.mark.slow
