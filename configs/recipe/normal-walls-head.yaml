@@ -9,7 +9,7 @@
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5
 out: runs/recipe/normal-walls-head
-init_from: results/recipe/checkpoints/pairwise-long.pt
+init_from: results/recipe/checkpoints/pairwise-long-5500.pt
 model: full
 latent: 48
 processor_steps: 4

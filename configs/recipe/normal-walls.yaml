@@ -3,13 +3,13 @@
 # trained on the rest of its schedule (the learning rate it had there, decaying at the same rate), so that it is
 # compared step for step with pairwise-long continued. With free wall vectors the contact band (2.4 spacings)
 # covers 78 % of a jug's liquid, and the walls carry its weight directly: teacher-forced on a held-out pour,
-# particles within the band get 120 % of the support against gravity and the rest 25 % (diagnosis in
+# particles within the band get 110-118 % of the support against gravity and the rest 23 % (diagnosis in
 # results/recipe/README.md, round 7), which holds the liquid in a tilted jug.
 #   fluidmanip train --config configs/recipe/normal-walls.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5
 out: runs/recipe/normal-walls
-init_from: results/recipe/checkpoints/pairwise-long.pt
+init_from: results/recipe/checkpoints/pairwise-long-5500.pt
 model: full
 latent: 48
 processor_steps: 4
