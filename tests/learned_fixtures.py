@@ -53,3 +53,31 @@ def counting_optimizer_steps(monkeypatch) -> list:
 
     monkeypatch.setattr(torch.optim.Adam, "step", step)
     return calls
+
+
+class EpisodeLengths:
+    """The parts of an EpisodeSet that window sampling reads: episode lengths."""
+
+    def __init__(self, lengths):
+        self.lengths = lengths
+
+    def __len__(self):
+        return len(self.lengths)
+
+    def frames(self, i):
+        return self.lengths[i]
+
+
+def swap_two_moments(path) -> None:
+    """Swap the Adam moments of two parameters of different shapes in the checkpoint at ``path``, as a checkpoint
+    whose parameters were registered in another order holds them."""
+    import torch
+
+    from fluidmanip import checkpoint as checkpoints
+
+    ck = checkpoints.load(path)
+    state = ck["optimizer"]["state"]
+    shapes = {i: tuple(s["exp_avg"].shape) for i, s in state.items()}
+    i, j = next((i, j) for i in shapes for j in shapes if shapes[i] != shapes[j])
+    state[i], state[j] = state[j], state[i]
+    torch.save(ck, path)

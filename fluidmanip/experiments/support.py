@@ -5,8 +5,8 @@ supply ``a - g = -g`` for every particle. A network can match the liquid's mean 
 wrongly: walls that carry the particles within their contact band directly (more than their share) while the
 interior sinks, which also holds liquid in a tilted jug. :func:`support_gains` measures, frame by frame and for
 groups of particles, the gain ``sum(pred . true) / sum(true . true)`` of the predicted ``a - g`` on the true one
-(1: the right support; 0: none, free fall), and the RMS error; :func:`support_split` rolls a simulator
-teacher-forced over an episode and groups its particles as *near* (within the model's own liquid-object band of any
+(1: the right support; 0: none, free fall), and the RMS error; :func:`support_split` steps a simulator
+once from the true history at each requested frame of an episode and groups its particles as *near* (within the model's own liquid-object band of any
 object), *interior* (in the container's bounding box, not near) and *out* (outside the box).
 """
 
@@ -60,11 +60,11 @@ def support_split(sim, positions: np.ndarray, poses: np.ndarray, container: int,
 
     from fluidmanip.geometry import pose as pose_math
     from fluidmanip.graph.build import HISTORY
-    from fluidmanip.rollout import one_step
     from fluidmanip.simulator import make_graph
 
     last = max(frames) + 2
-    pred = one_step(sim, positions, poses, last)
+    # One learned step from the true history at each requested frame only (frames between are never predicted).
+    pred = np.array(positions[:last], dtype=np.float64)
     lo, hi = np.min(container_vertices, 0), np.max(container_vertices, 0)
     masks = {k: [] for k in GROUPS}
     for t in frames:
@@ -74,6 +74,7 @@ def support_split(sim, positions: np.ndarray, poses: np.ndarray, container: int,
         u = torch.as_tensor(poses[t - HISTORY + 1:t + 2], dtype=sim.dtype, device=sim.device)
         with torch.no_grad():
             graph = make_graph(sim.settings, hist, u, sim.meshes)
+            pred[t + 1] = sim.step(sim.init_from(hist, u[:-1], t), u[-1]).positions.cpu().numpy()
         near = np.zeros(positions.shape[1], dtype=bool)
         near[graph.edges["ol"][0].cpu().numpy()] = True
         local = pose_math.apply_inverse(np.asarray(poses[t, container], dtype=np.float64)[None], positions[t])

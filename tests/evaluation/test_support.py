@@ -53,7 +53,8 @@ def test_true_free_fall_and_half_support_give_gains_1_0_and_one_half(rng):
 
 
 class _Oracle(torch.nn.Module):
-    """The ground truth's normalized accelerations minus gravity, one frame per call (teacher forcing in order)."""
+    """The ground truth's normalized accelerations minus gravity, one frame per call (consecutive frames from
+    ``start``)."""
 
     def __init__(self, truth, start, gravity):
         super().__init__()
@@ -71,7 +72,7 @@ def test_the_split_groups_every_particle_once_and_an_oracle_scores_1(tiny_datase
     with EpisodeFile(tiny_dataset) as ef:
         ep = ef.load(0)
         gravity = tuple(float(c) for c in np.asarray(ef.meta["gravity"]) * ef.meta["dt"] ** 2)
-    sim = LearnedSimulator(_Oracle(ep.positions, 5, gravity), GraphSettings(0.009, 0.004, gravity=gravity))  # a thin band: some interior
+    sim = LearnedSimulator(_Oracle(ep.positions, 6, gravity), GraphSettings(0.009, 0.004, gravity=gravity))  # a thin band: some interior
     sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
                    [o.plane for o in ep.objects])
     kin = [k for k, o in enumerate(ep.objects) if o.kinematic][0]

@@ -6,7 +6,7 @@ import torch
 
 from fluidmanip import checkpoint as checkpoints
 from fluidmanip.training.train import train
-from learned_fixtures import counting_optimizer_steps, small_config
+from learned_fixtures import counting_optimizer_steps, small_config, swap_two_moments
 
 
 def test_resume_continues_where_the_run_stopped(tiny_dataset, tmp_path, monkeypatch):
@@ -52,12 +52,7 @@ def test_resume_refuses_optimizer_moments_in_another_order(tiny_dataset, tmp_pat
     cfg = small_config(tiny_dataset, tmp_path / "run", latent=8, processor_steps=1, steps=2, batch_size=1,
                        stats_samples=2, checkpoint_every=1, valid_every=0, log_every=1)
     path = train(cfg, progress=False, stop_after=1).checkpoint
-    ck = checkpoints.load(path)
-    state = ck["optimizer"]["state"]
-    shapes = {i: tuple(s["exp_avg"].shape) for i, s in state.items()}
-    i, j = next((i, j) for i in shapes for j in shapes if shapes[i] != shapes[j])
-    state[i], state[j] = state[j], state[i]
-    torch.save(ck, path)
+    swap_two_moments(path)
     with pytest.raises(ConfigError, match="optimizer moments of shape"):
         train(cfg, resume=True, progress=False)
 

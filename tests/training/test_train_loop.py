@@ -21,7 +21,7 @@ from fluidmanip.integrator import next_position
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.training import train as T
 from fluidmanip.training.train_config import TrainConfig
-from learned_fixtures import small_config
+from learned_fixtures import EpisodeLengths, small_config, swap_two_moments
 
 # A tiny model, one window per step, no validation unless a test asks for it.
 TINY = dict(latent=8, processor_steps=1, batch_size=1, stats_samples=2, valid_every=0, checkpoint_every=2,
@@ -92,28 +92,15 @@ def test_each_torchrun_rank_takes_its_own_cuda_device_and_a_cpu_run_stays_on_the
 
 # --- window sampling at the pushforward bounds ---
 
-class _Episodes:
-    """Episode lengths, all that window sampling reads."""
-
-    def __init__(self, lengths):
-        self.lengths = lengths
-
-    def __len__(self):
-        return len(self.lengths)
-
-    def frames(self, i):
-        return self.lengths[i]
-
-
 def test_a_pushforward_of_one_step_unrolls_some_windows():
     rng = np.random.default_rng(1)
-    unrolls = {T.sample_window(_Episodes([40]), rng, 1)[2] for _ in range(200)}
+    unrolls = {T.sample_window(EpisodeLengths([40]), rng, 1)[2] for _ in range(200)}
     assert unrolls == {0, 1}
 
 
 def test_an_episode_with_exactly_room_for_the_unroll_keeps_it():
     rng = np.random.default_rng(2)
-    eps = _Episodes([HISTORY + 3])  # frames t-H .. t, one unrolled step and its target: t = HISTORY is the only frame
+    eps = EpisodeLengths([HISTORY + 3])  # frames t-H .. t, one unrolled step and its target: t = HISTORY is the only frame
     seen = {T.sample_window(eps, rng, 1) for _ in range(200)}
     assert seen == {(0, HISTORY, 1), (0, HISTORY, 0), (0, HISTORY + 1, 0)}
 
@@ -426,12 +413,7 @@ def test_refused_resumes_name_the_checkpoint_and_leave_the_run_as_it_was(tiny_da
         T.train(small_config(tiny_dataset, out, **{**TINY, "steps": 3, "latent": 16}), resume=True, progress=False)
     assert str(path) in str(err.value) and str(out / "config.yaml") in str(err.value)
     assert {p.name: p.read_bytes() for p in (path, out / "config.yaml")} == before
-    ck = checkpoints.load(path)
-    state = ck["optimizer"]["state"]
-    shapes = {i: tuple(s["exp_avg"].shape) for i, s in state.items()}
-    i, j = next((i, j) for i in shapes for j in shapes if shapes[i] != shapes[j])
-    state[i], state[j] = state[j], state[i]
-    torch.save(ck, path)
+    swap_two_moments(path)
     with pytest.raises(ConfigError, match="optimizer moments of shape") as err:
         T.train(c, resume=True, progress=False)
     assert f"--resume: {path} holds" in str(err.value)

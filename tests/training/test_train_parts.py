@@ -15,6 +15,7 @@ from fluidmanip.integrator import next_position
 from fluidmanip.models.mlp import Normalizer
 from fluidmanip.training import train as T
 from fluidmanip.training.train_config import TrainConfig
+from learned_fixtures import EpisodeLengths
 
 G = (0.0, 0.0, -0.0027)
 
@@ -89,22 +90,9 @@ def test_normal_walls_need_pairwise_and_signed_walls():
         cfg(wall_force="sticky")
 
 
-class _Episodes:
-    """The parts of an EpisodeSet that window sampling reads: episode lengths."""
-
-    def __init__(self, lengths):
-        self.lengths = lengths
-
-    def __len__(self):
-        return len(self.lengths)
-
-    def frames(self, i):
-        return self.lengths[i]
-
-
 def test_sampled_windows_leave_room_for_history_target_and_unroll():
     rng = np.random.default_rng(0)
-    eps = _Episodes([12, 40])
+    eps = EpisodeLengths([12, 40])
     seen = {"i": set(), "t": set(), "u": set()}
     for _ in range(3000):
         i, t, u = T.sample_window(eps, rng, 3)
@@ -114,7 +102,7 @@ def test_sampled_windows_leave_room_for_history_target_and_unroll():
     assert (0, HISTORY) in seen["t"] and (1, 38) in seen["t"] and (0, 10) in seen["t"]  # both ends reached
     for _ in range(200):
         assert T.sample_window(eps, rng, 0)[2] == 0
-    short = _Episodes([HISTORY + 2])  # room for no unroll: it falls back to a plain window
+    short = EpisodeLengths([HISTORY + 2])  # room for no unroll: it falls back to a plain window
     for _ in range(50):
         assert T.sample_window(short, rng, 3) == (0, HISTORY, 0)
 
