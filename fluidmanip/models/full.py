@@ -58,13 +58,23 @@ class FullModel(nn.Module):
             slope, as a free vector within the contact band (2.4 spacings, most of a small jug's liquid)
             can. Needs the invariant, signed ``ol`` features (``ol_dim`` 12); the ``ol`` part of
             ``linear_skip`` (a free vector) is then left out too.
+        head_scaled: with ``pairwise``, the pressure terms grow with the liquid above: the last liquid feature must
+            be the head ``h`` (``graph.build.liquid_head``, in layers), and a pair's ``alpha_ij = a_ij + b_ij (h_i +
+            h_j) / 2`` and a wall's push (``gamma``, or the free vector) ``= c_ik + d_ik h_i``, each coefficient
+            decoded. Hydrostatic pressure is the head's weight, so a jug's bottom must push about as many times
+            harder than a surface particle needs as there are layers above it (about 17 target standard deviations
+            under 7 layers); a decoder reaches that by a coefficient of order one, not by an output far outside
+            the range its other outputs take.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
-                 pairwise: bool = False, wall_force: str = "free"):
+                 pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False):
         super().__init__()
+        if head_scaled and not pairwise:
+            raise ValueError("head_scaled scales the pair and wall forces of pairwise decoding; set pairwise")
+        self.head_scaled = head_scaled
         if wall_force not in ("free", "normal"):
             raise ValueError(f"wall_force must be 'free' or 'normal', got {wall_force!r}")
         if wall_force == "normal" and not (pairwise and ol_dim == 12):
@@ -110,9 +120,12 @@ class FullModel(nn.Module):
             if k not in self.edge_sets:
                 del self.edge_enc[k], self.in_norm[k]
         if pairwise:
-            self.pair_decoder = MLP(latent + 1, 2, latent, layers, norm=False)  # (alpha, beta) of a pair
-            # w_ik of a liquid-object edge ("normal": its gamma, delta_t, delta_n)
-            self.wall_decoder = MLP(latent, 3, latent, layers, norm=False)
+            # (alpha, beta) of a pair; head_scaled: (a, b, beta)
+            self.pair_decoder = MLP(latent + 1, 3 if head_scaled else 2, latent, layers, norm=False)
+            # w_ik of a liquid-object edge ("normal": its gamma, delta_t, delta_n); head_scaled: the push's part
+            # per layer of head follows it (free: 3 more components; normal: one more gamma)
+            wall_out = 3 + (3 if wall_force == "free" else 1) * head_scaled
+            self.wall_decoder = MLP(latent, wall_out, latent, layers, norm=False)
         else:
             self.decoder = MLP(latent, 3, latent, layers, norm=False)
         self.skip = None
@@ -158,6 +171,10 @@ class FullModel(nn.Module):
         n_l = v["liquid"].shape[0]
         if self.pairwise:
             walls = self.wall_decoder(e["ol"])
+            if self.head_scaled:
+                h = g.nodes["liquid"][idx["ol"][0], -1:]  # [E, 1] the receiving particle's head, in layers
+                k = walls.shape[1] - 3  # head parts: 3 (free) or 1 (normal)
+                walls = torch.cat([walls[:, :k] + h * walls[:, 3:], walls[:, k:3]], -1)
             if self.wall_force == "normal":
                 walls = self._normal_walls(g, walls)
             out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + scatter_sum(walls, idx["ol"][0], n_l)
@@ -192,4 +209,8 @@ class FullModel(nn.Module):
         d = raw[:, :3] / raw[:, 3:4].clamp_min(1e-12)  # unit offset from i to j
         u = raw[:, 4:7] / self.in_norm["ll"].std[4:7]  # relative velocity of j, in its normalizer's units
         coef = self.pair_decoder(torch.cat([v[recv] + v[send], x_ll[:, 3:4]], -1))  # symmetric in i and j
+        if self.head_scaled:
+            head = g.nodes["liquid"][:, -1]
+            hbar = 0.5 * (head[recv] + head[send])[:, None]  # symmetric too
+            coef = torch.cat([coef[:, :1] + coef[:, 1:2] * hbar, coef[:, 2:]], -1)
         return scatter_sum(coef[:, :1] * d + coef[:, 1:] * u, recv, v.shape[0])

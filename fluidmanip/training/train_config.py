@@ -34,6 +34,7 @@ class TrainConfig:
     signed_walls: bool = False  # liquid-object edges carry the signed distance to the surface, so a particle inside a wall knows the way out
     floor_catch: bool = False  # a particle below the floor's top face keeps an edge to the floor at any depth (features capped at r_object), so it is never lost below it
     acceleration_lags: int | None = None  # invariant features: how many of a particle's newest accelerations it sees (None: all H - 1; 0: none, its motion only relative to neighbours and walls, so a lone particle cannot excite itself)
+    head_scaled: bool = False  # pairwise: pressure terms (pair push, wall push) decoded as a part plus a part per layer of head, so a jug's bottom can bear the column above it (needs head_feature)
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
@@ -87,6 +88,8 @@ class TrainConfig:
              "pairwise forces cancel within the liquid, so gravity must be given; set gravity_given: true")
         need(not self.head_feature or self.gravity_given,
              "head_feature measures along the given gravity; set gravity_given: true")
+        need(not self.head_scaled or (self.pairwise and self.head_feature),
+             "head_scaled scales the pairwise forces by the head feature; set pairwise: true and head_feature: true")
         need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
         need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
              "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "
