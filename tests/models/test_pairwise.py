@@ -7,7 +7,7 @@ import torch
 import trimesh
 
 from fluidmanip.experiments.probes import free_fall, lone_drop
-from fluidmanip.graph.build import SceneMeshes, build_graph
+from fluidmanip.graph.build import SceneMeshes, build_graph, lattice_column, liquid_head
 from fluidmanip.models.registry import build_model
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
 
@@ -17,7 +17,8 @@ G = (0.0, 0.0, -9.81 / 3600)
 
 def _model(pairwise: bool, seed: int = 0, **kw):
     torch.manual_seed(seed)
-    m = build_model("full", latent=16, steps=2, layers=2, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=pairwise, **kw).double()
+    kw = {"liquid_dim": 12, **kw}
+    m = build_model("full", latent=16, steps=2, layers=2, ll_dim=7, ol_dim=12, pairwise=pairwise, **kw).double()
     # Statistics far from (0, 1), so that a shift or a scale the decoder mishandles shows.
     for norm in m.in_norm.values():
         d = norm.mean.shape[0]
@@ -202,3 +203,62 @@ def test_normal_walls_need_pairwise_and_the_signed_features():
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=11, pairwise=True, wall_force="normal")
     with pytest.raises(ValueError, match="free' or 'normal"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True, wall_force="glue")
+
+
+def _head_graph(x, poses, meshes):
+    """:func:`_graph` with the head as the last liquid feature (columns 1.5 spacings wide, as training uses)."""
+    return build_graph(x, poses, meshes, 1.8 * S, 2.4 * S, invariant=True, surface_velocity=True,
+                       gravity=torch.tensor(G, dtype=torch.float64), signed_walls=True, head_radius=1.5 * S,
+                       head_norm=lattice_column(1.5))
+
+
+@pytest.mark.parametrize("wall_force", ["free", "normal"])
+def test_head_scaled_pushes_grow_by_the_head(rng, wall_force):
+    """``head_scaled`` with the decoders' outputs fixed: a pair's alpha is ``a + b (h_i + h_j) / 2`` and a wall's
+    push ``c + d h_i``, with the head re-derived here from the positions; the pair forces still cancel."""
+    (x, poses, meshes), slab = _slab_scene(rng, 0.3, n=40)
+    g = _head_graph(x, poses, meshes)
+    head = liquid_head(x[-1], torch.tensor(G, dtype=torch.float64), 1.5 * S, lattice_column(1.5))
+    assert head.max() > 1.0 and head.min() < 0.1  # some particles lie under others, some on top
+    torch.testing.assert_close(g.nodes["liquid"][:, -1], head)
+    m = _model(True, wall_force=wall_force, head_scaled=True, liquid_dim=13)
+    recv, send = g.edges["ll"][:2]
+    ol_recv = g.edges["ol"][0]
+    off = x[-1, send] - x[-1, recv]
+    d = off / off.norm(dim=1, keepdim=True)
+    base = m.target.mean / m.target.std
+    # pairs: (a, b, beta) = (0, 1, 0) gives alpha = the pair's mean head; walls silent
+    m.wall_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    hook = m.pair_decoder.register_forward_hook(
+        lambda mod, inp, out: torch.tensor([0.0, 1.0, 0.0], dtype=out.dtype).expand_as(out).clone())
+    got = m(g).detach() + base
+    want = torch.zeros_like(got).index_add_(0, recv, 0.5 * (head[recv] + head[send])[:, None] * d)
+    torch.testing.assert_close(got, want, atol=1e-9, rtol=1e-9)
+    assert got.abs().max() > 0.5 and got.sum(0).abs().max() < 1e-9  # they push, and cancel
+    hook.remove()
+    # walls: only the push's part per layer of head set; pairs silent
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    m.wall_decoder._forward_hooks.clear()
+    if wall_force == "free":
+        w = torch.tensor([0.0, 0.0, 0.0, 0.2, -0.1, 0.3], dtype=torch.float64)
+        per_edge = head[ol_recv][:, None] * w[3:]
+    else:
+        w = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64)  # (c, delta_t, delta_n, d)
+        n = _normals(slab, x[-1, ol_recv].numpy())
+        per_edge = m.target.std.mean() * head[ol_recv][:, None] * n / m.target.std
+    m.wall_decoder.register_forward_hook(lambda mod, inp, out: w.expand_as(out).clone())
+    got = m(g).detach() + base
+    want = torch.zeros_like(got).index_add_(0, ol_recv, per_edge)
+    torch.testing.assert_close(got, want, atol=1e-9, rtol=1e-9)
+    assert (head[ol_recv] > 0.5).any()  # some wall edges carry a head
+
+
+def test_head_scaled_decoders_and_its_need_for_pairs():
+    m = build_model("full", latent=8, steps=1, layers=1, liquid_dim=13, ll_dim=7, ol_dim=12, pairwise=True,
+                    head_scaled=True)
+    assert m.pair_decoder.net[-1].out_features == 3 and m.wall_decoder.net[-1].out_features == 6
+    m = build_model("full", latent=8, steps=1, layers=1, liquid_dim=13, ll_dim=7, ol_dim=12, pairwise=True,
+                    head_scaled=True, wall_force="normal")
+    assert m.wall_decoder.net[-1].out_features == 4
+    with pytest.raises(ValueError, match="set pairwise"):
+        build_model("full", latent=8, steps=1, layers=1, liquid_dim=13, ll_dim=7, ol_dim=12, head_scaled=True)

@@ -81,6 +81,17 @@ def test_model_sizes_follow_the_features():
     assert "wall_force" not in args(invariant_features=True, gravity_given=True, pairwise=True)
     assert args(invariant_features=True, gravity_given=True, pairwise=True, signed_walls=True,
                 wall_force="normal")["wall_force"] == "normal"
+    pw = dict(invariant_features=True, gravity_given=True, pairwise=True)
+    assert "head_scaled" not in args(**pw, head_feature=True)
+    assert args(**pw, head_feature=True, head_scaled=True)["head_scaled"] is True
+    # the model reads the head off the last liquid column: build_graph appends it after the density
+    assert args(**pw, head_feature=True, head_scaled=True, density_feature=True)["liquid_dim"] == 3 * (HISTORY - 1) + 2
+
+
+def test_head_scaled_needs_pairwise_and_the_head_feature():
+    for kw in ({"pairwise": True}, {"head_feature": True}):
+        with pytest.raises(ValueError, match="set pairwise: true and head_feature: true"):
+            cfg(invariant_features=True, gravity_given=True, head_scaled=True, **kw)
 
 
 def test_normal_walls_need_pairwise_and_signed_walls():
