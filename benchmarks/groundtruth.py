@@ -7,7 +7,7 @@ Martin & Moyce (1952), the incline against the friction law at 4 and 8 substeps,
 against Torricelli, hydrostatic rest, the start of generated episodes and a spill on a floor.
 Writes JSON (and the dam-break curve as PNG) and prints tables. Usage::
 
-    python benchmarks/groundtruth.py [--frames 120] [--skip-speed] [--skip-validation]
+    python benchmarks/groundtruth.py [--frames 120] [--skip-speed] [--skip-validation] [--edge-rays 64]
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ def pouring_seed(spacing: float) -> int:
     return 0
 
 
-def run(spacing: float, device: str, frames: int, substeps: int | None) -> dict:
-    params = PBFParams(spacing=spacing)
+def run(spacing: float, device: str, frames: int, substeps: int | None, edge_rays: int = 0) -> dict:
+    params = PBFParams(spacing=spacing, edge_rays=edge_rays)
     cfg = generate_config("rotation", 0, pouring_seed(spacing), spacing)
     scene = build_scene(replace(cfg, frames=frames + 1), spacing, params.rest_separation)
     n = len(scene.particles)
@@ -69,6 +69,7 @@ def run(spacing: float, device: str, frames: int, substeps: int | None) -> dict:
         "particles": n,
         "substeps": params.substeps,
         "iterations": params.iterations,
+        "edge_rays": params.edge_rays,
         "ms_per_frame": round(ms, 2),
         "density_mean": round(float(alld.mean()), 4),
         "density_p99": round(float(np.percentile(alld, 99)), 4),
@@ -83,10 +84,10 @@ def _write(path: Path, result: dict) -> None:
     os.replace(tmp, path)
 
 
-def validate(out: Path, orifice_holes: list[int]) -> None:
+def validate(out: Path, orifice_holes: list[int], edge_rays: int = 0) -> None:
     from fluidmanip.groundtruth import validation
 
-    base = PBFParams()
+    base = PBFParams(edge_rays=edge_rays)
     t0 = time.perf_counter()
     dam = validation.dam_break(replace(base, spacing=0.005))
     incl = [validation.incline(replace(base, substeps=s)) for s in (4, 8)]
@@ -135,15 +136,16 @@ def main() -> None:
     ap.add_argument("--validation-out", type=Path, default=Path("benchmarks/results/groundtruth_validation.json"))
     ap.add_argument("--sizes", type=float, nargs="*", default=[0.006, 0.003], help="lattice spacings (m)")
     ap.add_argument("--orifice-holes", type=int, nargs="*", default=[3, 4, 6], help="orifice widths in spacings")
+    ap.add_argument("--edge-rays", type=int, default=0, help="the solver's edge_rays (0: the tangent half-space wall density)")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-validation", action="store_true")
     args = ap.parse_args()
     if not args.skip_validation:
-        validate(args.validation_out, args.orifice_holes)
+        validate(args.validation_out, args.orifice_holes, args.edge_rays)
     if args.skip_speed:
         return
     devices = ["cpu"] + (["cuda"] if wp.get_cuda_device_count() > 0 else [])
-    rows = [run(s, d, args.frames, None) for d in devices for s in args.sizes]
+    rows = [run(s, d, args.frames, None, args.edge_rays) for d in devices for s in args.sizes]
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "note": "Warp CPU kernels run on one core",
               "rows": rows}
     _write(args.out, result)

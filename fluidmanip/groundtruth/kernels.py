@@ -154,6 +154,58 @@ def wall_planes_plane(
     wall_off[slot] = -wp.dot(nw, wp.transform_get_translation(xf))
 
 
+@wp.func
+def _kernel_shell(q: float):
+    """``int_q^1 (1 - r^2)^3 r^2 dr``: the poly6 kernel's weight beyond ``q`` support radii along a ray."""
+    qc = wp.clamp(q, 0.0, 1.0)
+    q2 = qc * qc
+    q3 = q2 * qc
+    tail = q3 / 3.0 - 3.0 * q3 * q2 / 5.0 + 3.0 * q3 * q2 * q2 / 7.0 - q3 * q3 * q3 / 9.0
+    return 16.0 / 315.0 - tail
+
+
+@wp.kernel
+def wall_coverage_mesh(
+    mesh: wp.uint64,
+    xf: wp.transform,
+    xp: wp.array(dtype=wp.vec3),
+    max_dist: float,
+    h: float,
+    rays: wp.array(dtype=wp.vec3),
+    body: int,
+    n_particles: int,
+    wall_scale: wp.array(dtype=float),
+):
+    """The share of the tangent half-space's wall density that lies behind the body's surface, seen from each
+    particle: rays (``rays``, unit, in a frame whose third axis is the outward normal) weighted by the
+    kernel beyond where each meets the surface, over the same for the tangent plane. 1 at a flat wall
+    whatever its thickness; below 1 at a convex edge (a rim, an orifice's lip), above 1 in a concave corner."""
+    i = wp.tid()
+    slot = body * n_particles + i
+    xb = to_body(xf, xp[i])
+    found, c, n, d, face, u, v = closest_signed(mesh, xb, max_dist)
+    scale = float(1.0)
+    if found and d > 1.0e-3 * h:
+        a = wp.vec3(1.0, 0.0, 0.0)
+        if wp.abs(n[0]) > 0.7:
+            a = wp.vec3(0.0, 1.0, 0.0)
+        t1 = wp.normalize(wp.cross(n, a))
+        t2 = wp.cross(n, t1)
+        seen = float(0.0)
+        ref = float(0.0)
+        for k in range(rays.shape[0]):
+            r = rays[k]
+            dirb = t1 * r[0] + t2 * r[1] + n * r[2]
+            q = wp.mesh_query_ray(mesh, xb, dirb, h)
+            if q.result:
+                seen += _kernel_shell(q.t / h)
+            if r[2] < -1.0e-6:
+                ref += _kernel_shell(d / (-r[2] * h))
+        if ref > 1.0e-12:
+            scale = seen / ref
+    wall_scale[slot] = scale
+
+
 @wp.kernel
 def compute_lambda(
     xp: wp.array(dtype=wp.vec3),
@@ -166,6 +218,7 @@ def compute_lambda(
     wall_n: wp.array(dtype=wp.vec3),
     wall_off: wp.array(dtype=float),
     wall_table: wp.array(dtype=wp.vec2),
+    wall_scale: wp.array(dtype=float),
     lam: wp.array(dtype=float),
     density: wp.array(dtype=float),
 ):
@@ -185,7 +238,7 @@ def compute_lambda(
     for b in range(n_bodies):
         slot = b * n_particles + i
         n = wall_n[slot]
-        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot])
+        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot]) * wall_scale[slot]
         rho += w[0]
         grad_i += n * (w[1] * k.inv_rho0)
     c = rho * k.inv_rho0 - 1.0
@@ -209,6 +262,7 @@ def apply_delta(
     wall_n: wp.array(dtype=wp.vec3),
     wall_off: wp.array(dtype=float),
     wall_table: wp.array(dtype=wp.vec2),
+    wall_scale: wp.array(dtype=float),
     xp_out: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
@@ -222,7 +276,7 @@ def apply_delta(
     for b in range(n_bodies):
         slot = b * n_particles + i
         n = wall_n[slot]
-        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot])
+        w = wall_lookup(wall_table, k, wp.dot(n, xi) + wall_off[slot]) * wall_scale[slot]
         dp += n * (w[1] * li)
     xp_out[i] = xi + dp * k.inv_rho0
 

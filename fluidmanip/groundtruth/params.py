@@ -28,6 +28,7 @@ class PBFParams:
     film_neighbours: int = 10  # neighbour count below which a particle counts as film (a lattice monolayer has 8 within h = 2 s, a double layer 17, the bulk 32)
     contact_band: float = 1.0  # distance from a surface (units of s) within which a particle feels the wall drag: the first layer (at r_s = 0.5 s), not the second (1.5 s)
     boundary_density: bool = True  # walls contribute density, so the liquid does not thin next to them
+    edge_rays: int = 0  # with boundary_density: rays per particle that scale a mesh wall's density by the share of the tangent half-space behind its surface (edges and corners); 0: the tangent half-space alone
     ccd: bool = True  # continuous collision check (ray along the body-relative path) against tunnelling
     max_neighbors: int = 96  # neighbour list capacity per particle (compressed liquid has ~35 within h)
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)  # world-frame gravity (m/s^2)
@@ -45,6 +46,8 @@ class PBFParams:
             raise ValueError("contact_band must exceed separation (both in units of spacing)")
         if not self.max_speed > 0.0:
             raise ValueError("max_speed must be positive")
+        if self.edge_rays < 0:
+            raise ValueError("edge_rays must be >= 0 (0: the tangent half-space wall density)")
         if self.kernel_radius <= 1.0:
             raise ValueError("kernel_radius must exceed 1 (in units of spacing)")
 

@@ -79,6 +79,15 @@ def wall_density_table(params: PBFParams, samples: int = _WALL_SAMPLES) -> tuple
     return np.stack([rho, drho], -1).astype(np.float32), float(dmax)
 
 
+def sphere_directions(k: int) -> np.ndarray:
+    """``[k, 3]`` unit vectors spread evenly over the sphere (a Fibonacci lattice), float32."""
+    i = np.arange(k) + 0.5
+    z = 1.0 - 2.0 * i / k
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], -1).astype(np.float32)
+
+
 class PBFSolver:
     """Ground-truth simulator: ``init(scene) -> State``, ``step(state, controls) -> State``.
 
@@ -107,6 +116,7 @@ class PBFSolver:
         k.wall_dmax = dmax
         self.kernel = k
         self.wall_table = wp.array(table, dtype=wp.vec2, device=device)
+        self.rays = wp.array(sphere_directions(p.edge_rays), dtype=wp.vec3, device=device) if p.edge_rays else None
         self.bodies: list[BodyMesh | None] = []
         self._last: State | None = None
         self._n = -1
@@ -131,6 +141,7 @@ class PBFSolver:
         nq = max(q, 1) * n
         self.wall_n = wp.zeros(nq, dtype=wp.vec3, device=dev)
         self.wall_off = wp.full(nq, 1.0e6, dtype=float, device=dev)
+        self.wall_scale = wp.full(nq, 1.0, dtype=float, device=dev)  # edge_rays: each wall density's coverage
         # Cells hash into dim^3 buckets; a few buckets per particle suffice, and clearing the table on
         # every rebuild costs in proportion to its size, so the table grows with the liquid.
         dim = int(np.clip(2 * np.ceil(np.cbrt(max(n, 1))), 16, 128))
@@ -221,12 +232,12 @@ class PBFSolver:
             for _ in range(p.iterations):
                 wp.launch(
                     kernels.compute_lambda, n,
-                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, nb, n, self.wall_n, self.wall_off, self.wall_table],
+                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, nb, n, self.wall_n, self.wall_off, self.wall_table, self.wall_scale],
                     outputs=[self.lam, self.density], device=dev,
                 )
                 wp.launch(
                     kernels.apply_delta, n,
-                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, self.lam, nb, n, self.wall_n, self.wall_off, self.wall_table],
+                    inputs=[self.xp, self.nbrs, self.counts, kmax, k, self.lam, nb, n, self.wall_n, self.wall_off, self.wall_table, self.wall_scale],
                     outputs=[self.xp2], device=dev,
                 )
                 self.xp, self.xp2 = self.xp2, self.xp
@@ -273,6 +284,25 @@ class PBFSolver:
                     inputs=[self.bodies[b].id, xfs[b], x, self.kernel.wall_dmax, b, n, self.wall_n, self.wall_off],
                     device=dev,
                 )
+                if self.rays is not None:
+                    wp.launch(
+                        kernels.wall_coverage_mesh, n,
+                        inputs=[self.bodies[b].id, xfs[b], x, self.kernel.wall_dmax, p.h, self.rays, b, n, self.wall_scale],
+                        device=dev,
+                    )
+
+    def wall_coverage(self) -> np.ndarray:
+        """``[Q, N]`` the factor each body's wall density takes at each particle of the last returned state: with
+        ``edge_rays``, the share of the tangent half-space behind the body's surface (1 at a flat wall, below 1 at
+        a convex edge, above 1 in a concave corner); 1 for planes, for bodies out of reach and without edge rays."""
+        state = self._last
+        if state is None:
+            raise RuntimeError("wall_coverage() needs a state: call init() first")
+        n, q = self._n, len(self.bodies)
+        self.wall_scale.fill_(1.0)
+        x = wp.array(np.ascontiguousarray(state.positions, dtype=np.float32), dtype=wp.vec3, device=self.device)
+        self._neighbours_and_walls(x, [pose_to_transform(p) for p in state.poses], q)
+        return self.wall_scale.numpy()[: q * n].reshape(q, n).copy()
 
     def densities(self) -> np.ndarray:
         """``[N]`` density ratios rho / rho0 of the last returned state (after its collisions), walls included
@@ -286,7 +316,7 @@ class PBFSolver:
         self._neighbours_and_walls(x, [pose_to_transform(q) for q in state.poses], nb)
         wp.launch(
             kernels.compute_lambda, n,
-            inputs=[x, self.nbrs, self.counts, p.max_neighbors, self.kernel, nb, n, self.wall_n, self.wall_off, self.wall_table],
+            inputs=[x, self.nbrs, self.counts, p.max_neighbors, self.kernel, nb, n, self.wall_n, self.wall_off, self.wall_table, self.wall_scale],
             outputs=[self.lam, self.density], device=dev,
         )
         return self.density.numpy().copy()
