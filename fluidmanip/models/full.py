@@ -65,13 +65,24 @@ class FullModel(nn.Module):
             harder than a surface particle needs as there are layers above it (about 17 target standard deviations
             under 7 layers); a decoder reaches that by a coefficient of order one, not by an output far outside
             the range its other outputs take.
+        acceleration_skip: the number of acceleration lags at the head of the liquid features (invariant features:
+            each particle's last ``a - g``, newest first, raw in m / frame^2) that a per-particle term
+            ``sum_l w_l (a - g)_l`` reads, ``w_l`` one learned scalar per lag (zero at initialization; 0: off).
+            Liquid at rest is held by a global balance of pressure that a few message-passing steps over a
+            disordered packing cannot solve; the particle's own last acceleration already carries it. Scalars
+            on the raw vectors, so the term turns with the liquid and vanishes in free fall (where every
+            ``a - g`` is 0): a falling block still falls at exactly g.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
-                 pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False):
+                 pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
+                 acceleration_skip: int = 0):
         super().__init__()
+        if acceleration_skip < 0 or 3 * acceleration_skip > liquid_dim:
+            raise ValueError(f"acceleration_skip must lie in 0 .. {liquid_dim // 3} (lags in the liquid features), "
+                             f"got {acceleration_skip}")
         if head_scaled and not pairwise:
             raise ValueError("head_scaled scales the pair and wall forces of pairwise decoding; set pairwise")
         self.head_scaled = head_scaled
@@ -137,6 +148,7 @@ class FullModel(nn.Module):
             self.skip = nn.ModuleDict(parts)
             for lin in self.skip.values():
                 nn.init.zeros_(lin.weight)
+        self.acc_skip = nn.Parameter(torch.zeros(acceleration_skip)) if acceleration_skip else None
 
     def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
         """The raw feature matrix behind each input normalizer."""
@@ -183,6 +195,9 @@ class FullModel(nn.Module):
             out = out - self.target.mean / self.target.std
         else:
             out = self.decoder(v["liquid"])
+        if self.acc_skip is not None:
+            lags = g.nodes["liquid"][:, :3 * self.acc_skip.numel()].reshape(n_l, -1, 3)  # [N, L, 3] raw a - g
+            out = out + torch.einsum("l,nlc->nc", self.acc_skip.to(lags.dtype), lags) / self.target.std
         if self.skip is not None:
             if "liquid" in self.skip:
                 out = out + self.skip["liquid"](x_nodes["liquid"])

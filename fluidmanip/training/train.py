@@ -94,6 +94,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args["pairwise"] = True
     if cfg.wall_force != "free":
         args["wall_force"] = cfg.wall_force
+    if cfg.acceleration_skip:
+        args["acceleration_skip"] = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
     if cfg.head_scaled:
         args["head_scaled"] = True  # the head is the last liquid feature (build_graph appends it last)
     return args

@@ -35,6 +35,7 @@ class TrainConfig:
     floor_catch: bool = False  # a particle below the floor's top face keeps an edge to the floor at any depth (features capped at r_object), so it is never lost below it
     acceleration_lags: int | None = None  # invariant features: how many of a particle's newest accelerations it sees (None: all H - 1; 0: none, its motion only relative to neighbours and walls, so a lone particle cannot excite itself)
     head_scaled: bool = False  # pairwise: pressure terms (pair push, wall push) decoded as a part plus a part per layer of head, so a jug's bottom can bear the column above it (needs head_feature)
+    acceleration_skip: bool = False  # full / ablated with invariant_features: a per-particle term, one learned scalar per acceleration lag times that lag's a - g (0 in free fall), so liquid at rest can keep its support
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
@@ -90,6 +91,9 @@ class TrainConfig:
              "head_feature measures along the given gravity; set gravity_given: true")
         need(not self.head_scaled or (self.pairwise and self.head_feature),
              "head_scaled scales the pairwise forces by the head feature; set pairwise: true and head_feature: true")
+        need(not self.acceleration_skip or (self.invariant_features and self.acceleration_lags != 0),
+             "acceleration_skip reads the acceleration lags of the invariant features; set invariant_features: true "
+             "and leave acceleration_lags above 0")
         need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
         need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
              "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "

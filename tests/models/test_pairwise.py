@@ -262,3 +262,38 @@ def test_head_scaled_decoders_and_its_need_for_pairs():
     assert m.wall_decoder.net[-1].out_features == 4
     with pytest.raises(ValueError, match="set pairwise"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=13, ll_dim=7, ol_dim=12, head_scaled=True)
+
+
+def test_acceleration_skip_adds_the_weighted_lags_and_leaves_free_fall_alone(rng):
+    """``acceleration_skip``: the output gains ``sum_l w_l (a - g)_l / std``, the lags read raw off the liquid
+    features; a falling block and a lone drop still fall at exactly g whatever the weights, but a drop kicked
+    once keeps part of the kick."""
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    base = _model(True)
+    m = _model(True, acceleration_skip=4)
+    m.load_state_dict(base.state_dict(), strict=False)  # the same network, plus the skip
+    with torch.no_grad():
+        m.acc_skip.copy_(torch.tensor([0.9, -0.3, 0.2, 0.05], dtype=torch.float64))
+    lags = g.nodes["liquid"][:, :12].reshape(-1, 4, 3)
+    vel = x[1:] - x[:-1]
+    true_lags = torch.stack([vel[-1 - k] - vel[-2 - k] - torch.tensor(G, dtype=torch.float64) for k in range(4)], 1)
+    torch.testing.assert_close(lags.to(torch.float64), true_lags, rtol=1e-5, atol=1e-9)  # newest first, minus gravity
+    lags = lags.to(torch.float64)
+    want = base(g).detach() + (0.9 * lags[:, 0] - 0.3 * lags[:, 1] + 0.2 * lags[:, 2] + 0.05 * lags[:, 3]) / m.target.std
+    torch.testing.assert_close(m(g).detach(), want, atol=1e-9, rtol=1e-9)
+    settings = GraphSettings(r_liquid=1.8 * S, r_object=2.4 * S, invariant=True, surface_velocity=True, gravity=G,
+                             signed_walls=True)
+    sim = LearnedSimulator(m, settings)
+    assert abs(free_fall(sim, S)["acceleration_over_g"] - 1.0) < 1e-6
+    drop = lone_drop(sim, S)
+    assert abs(drop["excess_over_g"]) < 1e-5
+    # what the term does keep: a kick in a drop's history, through the weights (a pairwise network alone forgets it)
+    assert drop["memory"] > 0.1 and abs(lone_drop(LearnedSimulator(base, settings), S)["memory"]) < 1e-5
+
+
+def test_acceleration_skip_needs_lags():
+    with pytest.raises(ValueError, match="acceleration_skip must lie in 0 .. 4"):
+        build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
+                    acceleration_skip=5)
+    assert build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12).acc_skip is None

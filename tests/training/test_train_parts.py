@@ -88,6 +88,20 @@ def test_model_sizes_follow_the_features():
     assert args(**pw, head_feature=True, head_scaled=True, density_feature=True)["liquid_dim"] == 3 * (HISTORY - 1) + 2
 
 
+def test_acceleration_skip_counts_the_lags_and_needs_them():
+    def args(**kw):
+        c = cfg(latent=24, processor_steps=3, mlp_layers=1, invariant_features=True, gravity_given=True, **kw)
+        return T.model_args_for(c, T.settings_for(c, 0.005, G))
+
+    assert "acceleration_skip" not in args()
+    assert args(acceleration_skip=True)["acceleration_skip"] == HISTORY - 1
+    assert args(acceleration_skip=True, acceleration_lags=2, density_feature=True)["acceleration_skip"] == 2
+    with pytest.raises(ValueError, match="acceleration_skip reads the acceleration lags"):
+        cfg(acceleration_skip=True)
+    with pytest.raises(ValueError, match="leave acceleration_lags above 0"):
+        cfg(invariant_features=True, acceleration_skip=True, acceleration_lags=0)
+
+
 def test_head_scaled_needs_pairwise_and_the_head_feature():
     for kw in ({"pairwise": True}, {"head_feature": True}):
         with pytest.raises(ValueError, match="set pairwise: true and head_feature: true"):
