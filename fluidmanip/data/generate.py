@@ -132,11 +132,21 @@ def simulate_episode(source: dict, seed: int, index: int, params_dict: dict, dev
             "ms_per_frame": 1000.0 * (t2 - t1) / max(scene.frames - 1, 1), "speed_clamped": solver.clamped_total}
 
 
+def _solver_settings(stored: dict | None) -> dict | None:
+    """A file's solver settings with the fields added to PBFParams since it was written at their defaults, which
+    keep the solver as it was (through JSON, the form in which files store them)."""
+    if stored is None:
+        return None
+    from fluidmanip.groundtruth.params import PBFParams
+
+    return {**json.loads(json.dumps(to_dict(PBFParams()))), **stored}
+
+
 def _same_settings(path: Path, meta: dict) -> None:
     with episode_format.EpisodeFile(path) as ef:
         have = ef.meta
-    # Compare through JSON, the form in which the file stores them.
-    if have.get("generator") != json.loads(json.dumps(meta["generator"])) or have.get("solver") != json.loads(json.dumps(meta["solver"])):
+    if (have.get("generator") != json.loads(json.dumps(meta["generator"]))
+            or _solver_settings(have.get("solver")) != _solver_settings(json.loads(json.dumps(meta["solver"])))):
         raise DataError(f"{path} was generated with other settings (scene, seed, frames or solver); "
                         "use another --out or delete it")
 
