@@ -72,14 +72,19 @@ class FullModel(nn.Module):
             disordered packing cannot solve; the particle's own last acceleration already carries it. Scalars
             on the raw vectors, so the term turns with the liquid and vanishes in free fall (where every
             ``a - g`` is 0): a falling block still falls at exactly g.
+        acceleration_skip_init: the weights' sum at initialization, spread evenly over the lags (0: every ``w_l``
+            starts at 0). Adam moves a scalar by about its learning rate per step, so from 0 the weights need
+            thousands of steps to reach a sum near 1, the value that carries liquid at rest.
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
                  pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
-                 acceleration_skip: int = 0):
+                 acceleration_skip: int = 0, acceleration_skip_init: float = 0.0):
         super().__init__()
+        if acceleration_skip_init and not acceleration_skip:
+            raise ValueError("acceleration_skip_init sets the weights of the acceleration skip; set acceleration_skip")
         if acceleration_skip < 0 or 3 * acceleration_skip > liquid_dim:
             raise ValueError(f"acceleration_skip must lie in 0 .. {liquid_dim // 3} (lags in the liquid features), "
                              f"got {acceleration_skip}")
@@ -148,7 +153,9 @@ class FullModel(nn.Module):
             self.skip = nn.ModuleDict(parts)
             for lin in self.skip.values():
                 nn.init.zeros_(lin.weight)
-        self.acc_skip = nn.Parameter(torch.zeros(acceleration_skip)) if acceleration_skip else None
+        self.acc_skip = None
+        if acceleration_skip:
+            self.acc_skip = nn.Parameter(torch.full((acceleration_skip,), acceleration_skip_init / acceleration_skip))
 
     def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
         """The raw feature matrix behind each input normalizer."""

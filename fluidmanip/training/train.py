@@ -96,6 +96,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args["wall_force"] = cfg.wall_force
     if cfg.acceleration_skip:
         args["acceleration_skip"] = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
+        if cfg.acceleration_skip_init:
+            args["acceleration_skip_init"] = cfg.acceleration_skip_init
     if cfg.head_scaled:
         args["head_scaled"] = True  # the head is the last liquid feature (build_graph appends it last)
     return args

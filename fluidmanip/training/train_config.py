@@ -36,6 +36,7 @@ class TrainConfig:
     acceleration_lags: int | None = None  # invariant features: how many of a particle's newest accelerations it sees (None: all H - 1; 0: none, its motion only relative to neighbours and walls, so a lone particle cannot excite itself)
     head_scaled: bool = False  # pairwise: pressure terms (pair push, wall push) decoded as a part plus a part per layer of head, so a jug's bottom can bear the column above it (needs head_feature)
     acceleration_skip: bool = False  # full / ablated with invariant_features: a per-particle term, one learned scalar per acceleration lag times that lag's a - g (0 in free fall), so liquid at rest can keep its support
+    acceleration_skip_init: float = 0.0  # acceleration_skip: the lag weights' sum at initialization, spread evenly (1: a particle starts by keeping its last support; 0: it starts in free fall)
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
@@ -94,6 +95,8 @@ class TrainConfig:
         need(not self.acceleration_skip or (self.invariant_features and self.acceleration_lags != 0),
              "acceleration_skip reads the acceleration lags of the invariant features; set invariant_features: true "
              "and leave acceleration_lags above 0")
+        need(not self.acceleration_skip_init or self.acceleration_skip,
+             "acceleration_skip_init sets the weights of acceleration_skip; set acceleration_skip: true")
         need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
         need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
              "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "

@@ -292,6 +292,30 @@ def test_acceleration_skip_adds_the_weighted_lags_and_leaves_free_fall_alone(rng
     assert drop["memory"] > 0.1 and abs(lone_drop(LearnedSimulator(base, settings), S)["memory"]) < 1e-5
 
 
+def test_acceleration_skip_init_spreads_the_sum_over_the_lags_and_holds_a_resting_particle(rng):
+    """``acceleration_skip_init``: the weights start at sum / lags each. With a sum of 1 and the rest of the network
+    silent, a particle whose every lag is its support ``-g`` (at rest) predicts exactly that support again."""
+    m = build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
+                    acceleration_skip=4, acceleration_skip_init=1.0)
+    torch.testing.assert_close(m.acc_skip.detach(), torch.full((4,), 0.25))
+    assert build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
+                       acceleration_skip=3).acc_skip.abs().sum() == 0  # the default: free fall at the start
+    with pytest.raises(ValueError, match="set acceleration_skip"):
+        build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
+                    acceleration_skip_init=1.0)
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    m = _model(True, acceleration_skip=4)
+    base = _model(True)
+    m.load_state_dict(base.state_dict(), strict=False)
+    with torch.no_grad():  # _model perturbs every parameter; the weights as acceleration_skip_init=1 leaves them
+        m.acc_skip.fill_(0.25)
+    support = -torch.tensor(G, dtype=torch.float64)
+    g.nodes["liquid"][:, :12] = support.repeat(4).to(g.nodes["liquid"].dtype)  # every lag: a = 0, so a - g = -g
+    torch.testing.assert_close(m(g).detach() - base(g).detach(),
+                               (support / m.target.std).expand(len(g.nodes["liquid"]), 3), atol=1e-9, rtol=1e-6)
+
+
 def test_acceleration_skip_needs_lags():
     with pytest.raises(ValueError, match="acceleration_skip must lie in 0 .. 4"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,

@@ -100,6 +100,10 @@ def test_acceleration_skip_counts_the_lags_and_needs_them():
         cfg(acceleration_skip=True)
     with pytest.raises(ValueError, match="leave acceleration_lags above 0"):
         cfg(invariant_features=True, acceleration_skip=True, acceleration_lags=0)
+    assert "acceleration_skip_init" not in args(acceleration_skip=True)
+    assert args(acceleration_skip=True, acceleration_skip_init=1.0)["acceleration_skip_init"] == 1.0
+    with pytest.raises(ValueError, match="set acceleration_skip: true"):
+        cfg(invariant_features=True, acceleration_skip_init=1.0)
 
 
 def test_head_scaled_needs_pairwise_and_the_head_feature():
