@@ -279,14 +279,19 @@ class ViewerApp:
             if step >= 1:
                 budget -= step
                 with self._lock:
-                    nxt = self.frame + step
+                    nxt, stop = self.frame + step, False
                     if nxt >= self.frames:
                         if self.loop.value:
                             nxt %= self.frames
                         else:
-                            nxt = self.frames - 1
-                            self.set_playing(False)
-                    self.slider.value = nxt  # its callback sends the frame
+                            nxt, stop = self.frames - 1, True
+                    self.slider.value = nxt
+                    # The slider's callback may run later, on the server's thread: shown here, the last frame is
+                    # drawn before playback reports itself stopped (the callback then finds it already shown).
+                    self.show(nxt)
+                    if stop:
+                        self.set_playing(False)
+                        self.show(nxt, force=True)  # with the frame's text, which playback sends at a slower pace
             time.sleep(max(0.0, 1.0 / MAX_UPDATES_PER_S - (time.perf_counter() - start)))
 
     def close(self) -> None:
