@@ -1,7 +1,7 @@
 # Recipe ablation, row "pairwise-acc-skip-init": the "pairwise-acc-skip" row with the lag weights starting at a
 # sum of 1 (acceleration_skip_init), a quarter per lag. Started at 0, the weights summed to 0.37 after 1000 steps
-# (0.63 with normal walls): Adam moves a scalar by about its learning rate per step, and a particle at rest needs a
-# sum near 1 to keep its support from its own history. Same schedule as "pairwise-acc-skip" (2500 steps).
+# (0.63 with normal walls), and a particle at rest needs a sum near 1 to keep its support from its own
+# history. Same schedule as "pairwise-acc-skip" (2500 steps).
 #   fluidmanip train --config configs/recipe/pairwise-acc-skip-init.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5

@@ -67,14 +67,14 @@ class FullModel(nn.Module):
             the range its other outputs take.
         acceleration_skip: the number of acceleration lags at the head of the liquid features (invariant features:
             each particle's last ``a - g``, newest first, raw in m / frame^2) that a per-particle term
-            ``sum_l w_l (a - g)_l`` reads, ``w_l`` one learned scalar per lag (zero at initialization; 0: off).
+            ``sum_l w_l (a - g)_l`` reads, ``w_l`` one learned scalar per lag (start: ``acceleration_skip_init``; 0: off).
             Liquid at rest is held by a global balance of pressure that a few message-passing steps over a
             disordered packing cannot solve; the particle's own last acceleration already carries it. Scalars
             on the raw vectors, so the term turns with the liquid and vanishes in free fall (where every
             ``a - g`` is 0): a falling block still falls at exactly g.
         acceleration_skip_init: the weights' sum at initialization, spread evenly over the lags (0: every ``w_l``
-            starts at 0). Adam moves a scalar by about its learning rate per step, so from 0 the weights need
-            thousands of steps to reach a sum near 1, the value that carries liquid at rest.
+            starts at 0). A sum of 1 carries liquid at rest; started at 0, the recipe's weights summed to about
+            0.4 after 2500 steps (results/recipe/README.md, round 8).
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
