@@ -75,14 +75,33 @@ class FullModel(nn.Module):
         acceleration_skip_init: the weights' sum at initialization, spread evenly over the lags (0: every ``w_l``
             starts at 0). A sum of 1 carries liquid at rest; started at 0, the recipe's weights summed to about
             0.4 after 2500 steps (results/recipe/README.md, round 8).
+        acceleration_skip_clip: with ``acceleration_skip``, the largest norm (m / frame^2, 0: no limit) of a lag as
+            the skip reads it; longer lags are shortened to it, keeping their direction. Support at rest is one g
+            and a pour's accelerations stay below it, but a landing decelerates a particle by 5-10 g in one frame:
+            carried on by the lags, that kick returns every frame unless the network learns to cancel it, and a
+            network that cancels its own past kicks rings (round 9 of results/recipe/README.md).
+        bounded_drag: with ``wall_force`` ``"normal"``, the drag coefficients pass through a sigmoid and act on the
+            raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1). A passive wall then
+            takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
+            sends a particle back faster than it came, and above 2 the bounce grows every frame (a period-2
+            instability of the explicit step).
     """
 
     def __init__(self, latent: int = 128, steps: int = 10, layers: int = 2, mesh_nodes: bool = True,
                  update_objects: bool = True, ol_dim: int = 8, split_first_layer: bool = True,
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
                  pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
-                 acceleration_skip: int = 0, acceleration_skip_init: float = 0.0):
+                 acceleration_skip: int = 0, acceleration_skip_init: float = 0.0,
+                 acceleration_skip_clip: float = 0.0, bounded_drag: bool = False):
         super().__init__()
+        if acceleration_skip_clip and not acceleration_skip:
+            raise ValueError("acceleration_skip_clip limits the lags of the acceleration skip; set acceleration_skip")
+        if acceleration_skip_clip < 0:
+            raise ValueError(f"acceleration_skip_clip must be at least 0, got {acceleration_skip_clip}")
+        if bounded_drag and wall_force != "normal":
+            raise ValueError("bounded_drag bounds the drag of normal walls; set wall_force 'normal'")
+        self.acc_clip = float(acceleration_skip_clip)
+        self.bounded_drag = bounded_drag
         if acceleration_skip_init and not acceleration_skip:
             raise ValueError("acceleration_skip_init sets the weights of the acceleration skip; set acceleration_skip")
         if acceleration_skip < 0 or 3 * acceleration_skip > liquid_dim:
@@ -204,6 +223,8 @@ class FullModel(nn.Module):
             out = self.decoder(v["liquid"])
         if self.acc_skip is not None:
             lags = g.nodes["liquid"][:, :3 * self.acc_skip.numel()].reshape(n_l, -1, 3)  # [N, L, 3] raw a - g
+            if self.acc_clip:
+                lags = lags * (self.acc_clip / torch.linalg.norm(lags, dim=-1, keepdim=True).clamp_min(self.acc_clip))
             out = out + torch.einsum("l,nlc->nc", self.acc_skip.to(lags.dtype), lags) / self.target.std
         if self.skip is not None:
             if "liquid" in self.skip:
@@ -214,13 +235,19 @@ class FullModel(nn.Module):
 
     def _normal_walls(self, g: Graph, coef: torch.Tensor) -> torch.Tensor:
         """``[E, 3]`` normalized wall forces ``sigma (gamma n + delta_t u_t + delta_n u_n) / std`` of the liquid-object
-        edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``)."""
+        edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``); with
+        ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta)`` on the raw ``u``."""
         raw = g.edges["ol"][2]  # [c - p, c - com, |c - p|, |c - com|, coming relative displacement, signed distance]
         out_of_solid = torch.where(raw[:, 11:12] < 0, 1.0, -1.0).to(raw.dtype)  # inside: the way out is towards c
         n = out_of_solid * raw[:, :3] / raw[:, 6:7].clamp_min(1e-12)  # unit, from the wall into the liquid
+        sigma = self.target.std.mean()
+        if self.bounded_drag:
+            u = raw[:, 8:11]  # raw m / frame: k = 1 gives the particle the surface's coming motion
+            u_n = (u * n).sum(-1, keepdim=True) * n
+            k = torch.sigmoid(coef[:, 1:3])
+            return (sigma * coef[:, :1] * n + k[:, :1] * (u - u_n) + k[:, 1:2] * u_n) / self.target.std
         u = raw[:, 8:11] / self.in_norm["ol"].std[8:11].mean()  # one scale for all axes keeps the split exact
         u_n = (u * n).sum(-1, keepdim=True) * n
-        sigma = self.target.std.mean()
         # Built in one isotropic scale and only then divided by the per-axis std, so a normal force stays normal.
         return sigma * (coef[:, :1] * n + coef[:, 1:2] * (u - u_n) + coef[:, 2:3] * u_n) / self.target.std
 

@@ -98,6 +98,11 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
         args["acceleration_skip"] = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
         if cfg.acceleration_skip_init:
             args["acceleration_skip_init"] = cfg.acceleration_skip_init
+        if cfg.acceleration_skip_clip:
+            # in g in the config, in m / frame^2 (the lags' units) in the model
+            args["acceleration_skip_clip"] = cfg.acceleration_skip_clip * float(torch.linalg.norm(torch.as_tensor(settings.gravity)))
+    if cfg.bounded_drag:
+        args["bounded_drag"] = True
     if cfg.head_scaled:
         args["head_scaled"] = True  # the head is the last liquid feature (build_graph appends it last)
     return args

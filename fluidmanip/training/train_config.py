@@ -37,6 +37,8 @@ class TrainConfig:
     head_scaled: bool = False  # pairwise: pressure terms (pair push, wall push) decoded as a part plus a part per layer of head, so a jug's bottom can bear the column above it (needs head_feature)
     acceleration_skip: bool = False  # full / ablated with invariant_features: a per-particle term, one learned scalar per acceleration lag times that lag's a - g (0 in free fall), so liquid at rest can keep its support
     acceleration_skip_init: float = 0.0  # acceleration_skip: the lag weights' sum at initialization, spread evenly (1: a particle starts by keeping its last support; 0: it starts in free fall)
+    acceleration_skip_clip: float = 0.0  # acceleration_skip: the longest lag the skip reads, in g (longer lags keep their direction; 0: no limit), so a landing's kick is not carried on
+    bounded_drag: bool = False  # wall_force "normal": drag coefficients in (0, 1) on the raw relative motion, so a wall can stop a particle's motion relative to it but never reverse it
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
     loss: str = "mse"  # "mse" on normalized accelerations, or "huber" (quadratic below huber_delta, linear above: rare impacts weigh less)
@@ -97,6 +99,11 @@ class TrainConfig:
              "and leave acceleration_lags above 0")
         need(not self.acceleration_skip_init or self.acceleration_skip,
              "acceleration_skip_init sets the weights of acceleration_skip; set acceleration_skip: true")
+        need(not self.acceleration_skip_clip or (self.acceleration_skip and self.gravity_given),
+             "acceleration_skip_clip limits the lags of acceleration_skip, in units of the given gravity; set "
+             "acceleration_skip: true and gravity_given: true")
+        need(not self.bounded_drag or self.wall_force == "normal",
+             "bounded_drag bounds the drag of normal walls; set wall_force: normal")
         need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
         need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
              "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "
@@ -108,7 +115,7 @@ class TrainConfig:
         need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
         for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
             number(name, 0.0)
-        for name in ("noise", "drift"):
+        for name in ("noise", "drift", "acceleration_skip_clip"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
         need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")

@@ -176,6 +176,44 @@ def test_normal_walls_push_along_the_normal_and_drag_against_sliding(rng, tilt):
         torch.testing.assert_close(got, expect, atol=1e-9, rtol=1e-6)
 
 
+@pytest.mark.parametrize("tilt", [0.0, 0.5])
+def test_bounded_drag_takes_away_at_most_the_relative_motion(rng, tilt):
+    """``bounded_drag``: whatever the decoded drag coefficients, each edge's drag (m / frame^2) is ``k_t u_t + k_n
+    u_n`` on the raw relative displacement ``u`` with both k in (0, 1): it points along each part of ``u`` and is
+    never longer, so it can stop a particle's motion relative to the wall but not reverse it. Saturated, it gives
+    the particle the surface's coming motion (k = 1) or nothing (k = 0)."""
+    (x, poses, meshes), slab = _slab_scene(rng, tilt)
+    g = _graph(x, poses, meshes)
+    recv = g.edges["ol"][0]
+    n = _normals(slab, x[-1, recv].numpy())
+    u = g.edges["ol"][2][:, 8:11]
+    u_n = (u * n).sum(-1, keepdim=True) * n
+    u_t = u - u_n
+    m = _model(True, wall_force="normal", bounded_drag=True)
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    touched, counts = torch.unique(recv, return_counts=True)
+    single = torch.isin(recv, touched[counts == 1])  # edges of particles with a single wall edge
+    assert single.sum() > 5
+
+    def drag(coef_fn):
+        m.wall_decoder._forward_hooks.clear()
+        m.wall_decoder.register_forward_hook(lambda mod, inp, out: coef_fn(out))
+        a = m.target.std * (m(g).detach() + m.target.mean / m.target.std)  # the walls' share, m / frame^2
+        return a[recv][single]
+
+    # random (gamma = 0, delta_t, delta_n) of order 10: far outside the range a linear drag could be trusted with
+    d = drag(lambda out: torch.cat([torch.zeros_like(out[:, :1]), 10 * torch.randn_like(out[:, 1:])], -1))
+    for part in (u_t[single], u_n[single]):
+        share = (d * part).sum(-1) / (part * part).sum(-1).clamp_min(1e-30)
+        assert ((share > 0) & (share < 1)).all()  # along the part, and never longer than it
+    saturated = {50.0: u, -50.0: torch.zeros_like(u)}
+    for c, want in saturated.items():
+        got = drag(lambda out, c=c: torch.cat([torch.zeros_like(out[:, :1]), torch.full_like(out[:, 1:], c)], -1))
+        torch.testing.assert_close(got, want[single], atol=1e-12, rtol=1e-9)
+    with pytest.raises(ValueError, match="set wall_force 'normal'"):
+        _model(True, bounded_drag=True)
+
+
 def test_a_normal_wall_cannot_hold_a_particle_on_a_slope(rng):
     """Whatever the weights, a still particle on a tilted face (no relative motion) feels wall forces along the
     face normal only, so gravity's component along the slope is left unbalanced; a free wall force has a
@@ -314,6 +352,30 @@ def test_acceleration_skip_init_spreads_the_sum_over_the_lags_and_holds_a_restin
     g.nodes["liquid"][:, :12] = support.repeat(4).to(g.nodes["liquid"].dtype)  # every lag: a = 0, so a - g = -g
     torch.testing.assert_close(m(g).detach() - base(g).detach(),
                                (support / m.target.std).expand(len(g.nodes["liquid"]), 3), atol=1e-9, rtol=1e-6)
+
+
+def test_acceleration_skip_clip_shortens_long_lags_and_keeps_short_ones(rng):
+    """``acceleration_skip_clip``: the skip reads each lag at most ``clip`` long, in its own direction, so a landing's
+    kick of 10 g returns as 1.5 g; a support of 1 g is read whole."""
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    clip = 1.5 * 9.81 / 3600
+    base = _model(True)
+    m = _model(True, acceleration_skip=4, acceleration_skip_clip=clip)
+    m.load_state_dict(base.state_dict(), strict=False)
+    with torch.no_grad():
+        m.acc_skip.copy_(torch.tensor([0.4, 0.3, 0.2, 0.1]))
+    n = len(g.nodes["liquid"])
+    lags = torch.tensor(rng.normal(size=(n, 4, 3)))
+    lags = lags / lags.norm(dim=-1, keepdim=True) * torch.tensor(rng.uniform(0.2, 10, (n, 4, 1))) * (9.81 / 3600)
+    g.nodes["liquid"][:, :12] = lags.reshape(n, 12).to(g.nodes["liquid"].dtype)
+    length = lags.norm(dim=-1, keepdim=True)
+    read = torch.where(length > clip, lags * clip / length, lags)
+    assert (length > clip).any() and (length < clip).any()
+    want = torch.einsum("l,nlc->nc", m.acc_skip.detach(), read) / m.target.std
+    torch.testing.assert_close(m(g).detach() - base(g).detach(), want, atol=1e-9, rtol=1e-6)
+    with pytest.raises(ValueError, match="set acceleration_skip"):
+        _model(True, acceleration_skip_clip=clip)
 
 
 def test_acceleration_skip_needs_lags():

@@ -106,6 +106,25 @@ def test_acceleration_skip_counts_the_lags_and_needs_them():
         cfg(invariant_features=True, acceleration_skip_init=1.0)
 
 
+def test_acceleration_skip_clip_is_given_in_g_and_bounded_drag_needs_normal_walls():
+    def args(**kw):
+        c = cfg(latent=24, processor_steps=3, mlp_layers=1, invariant_features=True, gravity_given=True,
+                acceleration_skip=True, **kw)
+        return T.model_args_for(c, T.settings_for(c, 0.005, G))
+
+    assert "acceleration_skip_clip" not in args() and "bounded_drag" not in args()
+    g_frame = float(np.linalg.norm(T.settings_for(cfg(gravity_given=True), 0.005, G).gravity))
+    assert g_frame > 0
+    assert args(acceleration_skip_clip=1.5)["acceleration_skip_clip"] == pytest.approx(1.5 * g_frame)
+    with pytest.raises(ValueError, match="set acceleration_skip: true and gravity_given: true"):
+        cfg(invariant_features=True, gravity_given=True, acceleration_skip_clip=1.5)
+    with pytest.raises(ValueError, match="acceleration_skip_clip must be a finite number >= 0"):
+        cfg(invariant_features=True, gravity_given=True, acceleration_skip=True, acceleration_skip_clip=-1.0)
+    with pytest.raises(ValueError, match="set wall_force: normal"):
+        cfg(invariant_features=True, gravity_given=True, pairwise=True, bounded_drag=True)
+    assert args(pairwise=True, signed_walls=True, wall_force="normal", bounded_drag=True)["bounded_drag"] is True
+
+
 def test_head_scaled_needs_pairwise_and_the_head_feature():
     for kw in ({"pairwise": True}, {"head_feature": True}):
         with pytest.raises(ValueError, match="set pairwise: true and head_feature: true"):
