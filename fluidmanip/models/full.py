@@ -20,6 +20,9 @@ from fluidmanip.models.mlp import MLP, EdgeMLP, Normalizer, scatter_sum
 
 NODE_DIMS = {"liquid": 15, "object": 32, "mesh": 17}
 EDGE_DIMS = {"ll": 4, "ol": 8, "om": 4, "mo": 4}
+DRAG_OFFSET = 4.0
+"""``bounded_drag``: ``k = sigmoid(delta - DRAG_OFFSET)``, so a decoder that starts near 0 starts with walls that drag at
+about 2 % (sigmoid(0) = 0.5 would start every wall half sticky, and the liquid stayed in the tilted jug)."""
 
 
 class FullModel(nn.Module):
@@ -81,7 +84,7 @@ class FullModel(nn.Module):
             carried on by the lags, that kick returns every frame unless the network learns to cancel it, and a
             network that cancels its own past kicks rings (round 9 of results/recipe/README.md).
         bounded_drag: with ``wall_force`` ``"normal"``, the drag coefficients pass through a sigmoid and act on the
-            raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1). A passive wall then
+            raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
             sends a particle back faster than it came, and above 2 the bounce grows every frame (a period-2
             instability of the explicit step).
@@ -236,7 +239,7 @@ class FullModel(nn.Module):
     def _normal_walls(self, g: Graph, coef: torch.Tensor) -> torch.Tensor:
         """``[E, 3]`` normalized wall forces ``sigma (gamma n + delta_t u_t + delta_n u_n) / std`` of the liquid-object
         edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``); with
-        ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta)`` on the raw ``u``."""
+        ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta - DRAG_OFFSET)`` on the raw ``u``."""
         raw = g.edges["ol"][2]  # [c - p, c - com, |c - p|, |c - com|, coming relative displacement, signed distance]
         out_of_solid = torch.where(raw[:, 11:12] < 0, 1.0, -1.0).to(raw.dtype)  # inside: the way out is towards c
         n = out_of_solid * raw[:, :3] / raw[:, 6:7].clamp_min(1e-12)  # unit, from the wall into the liquid
@@ -244,7 +247,7 @@ class FullModel(nn.Module):
         if self.bounded_drag:
             u = raw[:, 8:11]  # raw m / frame: k = 1 gives the particle the surface's coming motion
             u_n = (u * n).sum(-1, keepdim=True) * n
-            k = torch.sigmoid(coef[:, 1:3])
+            k = torch.sigmoid(coef[:, 1:3] - DRAG_OFFSET)
             return (sigma * coef[:, :1] * n + k[:, :1] * (u - u_n) + k[:, 1:2] * u_n) / self.target.std
         u = raw[:, 8:11] / self.in_norm["ol"].std[8:11].mean()  # one scale for all axes keeps the split exact
         u_n = (u * n).sum(-1, keepdim=True) * n
