@@ -21,6 +21,9 @@ from fluidmanip.models.mlp import MLP, EdgeMLP, Normalizer, scatter_sum
 NODE_DIMS = {"liquid": 15, "object": 32, "mesh": 17}
 EDGE_DIMS = {"ll": 4, "ol": 8, "om": 4, "mo": 4}
 DRAG_OFFSET = 4.0
+GATE_OFFSET = 4.0
+"""``acceleration_skip_gate``: the gate is ``sigmoid(MLP(v_i) + GATE_OFFSET)``, so it starts open (0.98) and the skip
+starts as it would without it."""
 """``bounded_drag``: ``k = sigmoid(delta - DRAG_OFFSET)``, so a decoder that starts near 0 starts with walls that drag at
 about 2 % (sigmoid(0) = 0.5 would start every wall half sticky, and the liquid stayed in the tilted jug)."""
 
@@ -83,6 +86,12 @@ class FullModel(nn.Module):
             and a pour's accelerations stay below it, but a landing decelerates a particle by 5-10 g in one frame:
             carried on by the lags, that kick returns every frame unless the network learns to cancel it, and a
             network that cancels its own past kicks rings (round 9 of results/recipe/README.md).
+        acceleration_skip_gate: with ``acceleration_skip``, each particle's skip term is scaled by a gate in (0, 1)
+            decoded from its latent (``GATE_OFFSET``), so the network can let a particle forget its last support at
+            once, as liquid leaving a jug's lip does, instead of letting it fade by the lag weights over several
+            frames. A lone drop's lags are 0, so it still falls at exactly g; a block's lags are its internal
+            forces, which cancel over the block only while every particle keeps the same share of them, so a gated
+            block's centre of mass may drift from g by the gates' differences.
         bounded_drag: with ``wall_force`` ``"normal"``, the drag coefficients pass through a sigmoid and act on the
             raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
@@ -95,8 +104,11 @@ class FullModel(nn.Module):
                  liquid_dim: int = NODE_DIMS["liquid"], ll_dim: int = EDGE_DIMS["ll"], linear_skip: bool = False,
                  pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
                  acceleration_skip: int = 0, acceleration_skip_init: float = 0.0,
-                 acceleration_skip_clip: float = 0.0, bounded_drag: bool = False):
+                 acceleration_skip_clip: float = 0.0, bounded_drag: bool = False,
+                 acceleration_skip_gate: bool = False):
         super().__init__()
+        if acceleration_skip_gate and not acceleration_skip:
+            raise ValueError("acceleration_skip_gate gates the acceleration skip; set acceleration_skip")
         if acceleration_skip_clip and not acceleration_skip:
             raise ValueError("acceleration_skip_clip limits the lags of the acceleration skip; set acceleration_skip")
         if acceleration_skip_clip < 0:
@@ -178,6 +190,7 @@ class FullModel(nn.Module):
         self.acc_skip = None
         if acceleration_skip:
             self.acc_skip = nn.Parameter(torch.full((acceleration_skip,), acceleration_skip_init / acceleration_skip))
+        self.skip_gate = MLP(latent, 1, latent, layers, norm=False) if acceleration_skip_gate else None
 
     def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
         """The raw feature matrix behind each input normalizer."""
@@ -228,7 +241,10 @@ class FullModel(nn.Module):
             lags = g.nodes["liquid"][:, :3 * self.acc_skip.numel()].reshape(n_l, -1, 3)  # [N, L, 3] raw a - g
             if self.acc_clip:
                 lags = lags * (self.acc_clip / torch.linalg.norm(lags, dim=-1, keepdim=True).clamp_min(self.acc_clip))
-            out = out + torch.einsum("l,nlc->nc", self.acc_skip.to(lags.dtype), lags) / self.target.std
+            kept = torch.einsum("l,nlc->nc", self.acc_skip.to(lags.dtype), lags)  # [N, 3] m / frame^2
+            if self.skip_gate is not None:
+                kept = kept * torch.sigmoid(self.skip_gate(v["liquid"]) + GATE_OFFSET)
+            out = out + kept / self.target.std
         if self.skip is not None:
             if "liquid" in self.skip:
                 out = out + self.skip["liquid"](x_nodes["liquid"])

@@ -378,6 +378,35 @@ def test_acceleration_skip_clip_shortens_long_lags_and_keeps_short_ones(rng):
         _model(True, acceleration_skip_clip=clip)
 
 
+def test_acceleration_skip_gate_starts_open_scales_the_skip_and_leaves_free_fall_alone(rng):
+    """``acceleration_skip_gate``: the skip term is multiplied per particle by ``sigmoid(gate + GATE_OFFSET)``; a gate
+    decoder at 0 keeps 98 % of it, one at -50 drops it, and a lone drop (every lag 0) falls at g whatever the gate."""
+    from fluidmanip.models.full import GATE_OFFSET
+
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    base = _model(True)
+    ungated = _model(True, acceleration_skip=4)
+    gated = _model(True, acceleration_skip=4, acceleration_skip_gate=True)
+    for m in (ungated, gated):
+        m.load_state_dict(base.state_dict(), strict=False)
+        with torch.no_grad():
+            m.acc_skip.copy_(torch.tensor([0.4, 0.2, 0.1, 0.05]))
+    skip = (ungated(g) - base(g)).detach()
+    assert skip.abs().max() > 1e-3
+    for level, share in ((0.0, torch.sigmoid(torch.tensor(GATE_OFFSET))), (-50.0, 0.0)):
+        gated.skip_gate._forward_hooks.clear()
+        gated.skip_gate.register_forward_hook(lambda mod, inp, out, c=level: torch.full_like(out, c))
+        torch.testing.assert_close((gated(g) - base(g)).detach(), share * skip, atol=1e-9, rtol=1e-6)
+    gated.skip_gate._forward_hooks.clear()
+    gated.skip_gate.register_forward_hook(lambda mod, inp, out: 3 * torch.randn_like(out))  # any gate at all
+    settings = GraphSettings(r_liquid=1.8 * S, r_object=2.4 * S, surface_velocity=True, invariant=True,
+                             gravity=G, signed_walls=True)
+    assert abs(lone_drop(LearnedSimulator(gated, settings), S)["excess_over_g"]) < 1e-5
+    with pytest.raises(ValueError, match="set acceleration_skip"):
+        _model(True, acceleration_skip_gate=True)
+
+
 def test_acceleration_skip_needs_lags():
     with pytest.raises(ValueError, match="acceleration_skip must lie in 0 .. 4"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,

@@ -106,7 +106,7 @@ def test_acceleration_skip_counts_the_lags_and_needs_them():
         cfg(invariant_features=True, acceleration_skip_init=1.0)
 
 
-def test_acceleration_skip_clip_is_given_in_g_and_bounded_drag_needs_normal_walls():
+def test_acceleration_skip_clip_in_g_gate_and_bounded_drag_need_their_parts():
     def args(**kw):
         c = cfg(latent=24, processor_steps=3, mlp_layers=1, invariant_features=True, gravity_given=True,
                 acceleration_skip=True, **kw)
@@ -123,6 +123,9 @@ def test_acceleration_skip_clip_is_given_in_g_and_bounded_drag_needs_normal_wall
     with pytest.raises(ValueError, match="set wall_force: normal"):
         cfg(invariant_features=True, gravity_given=True, pairwise=True, bounded_drag=True)
     assert args(pairwise=True, signed_walls=True, wall_force="normal", bounded_drag=True)["bounded_drag"] is True
+    assert "acceleration_skip_gate" not in args() and args(acceleration_skip_gate=True)["acceleration_skip_gate"] is True
+    with pytest.raises(ValueError, match="acceleration_skip_gate gates acceleration_skip"):
+        cfg(invariant_features=True, gravity_given=True, acceleration_skip_gate=True)
 
 
 def test_head_scaled_needs_pairwise_and_the_head_feature():
