@@ -78,7 +78,8 @@ class EpisodeSet:
 
 
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
-                 correction: float = 0.0, drift_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                 correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
+                 spacing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -94,6 +95,13 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     target still lands on the true next position. A liquid that lags behind its moving container in a
     rollout looks like this; with Galilean-invariant features only the walls reveal the offset, so the
     model learns to make a liquid in contact co-move with its walls.
+
+    ``compression`` (a share, with the particle ``spacing`` in m): one squeeze ``s`` ~ U(0, compression) per window
+    that moves every particle down (world -z, the data's gravity axis) by ``s`` spacings per lattice layer of liquid
+    below it (:func:`fluidmanip.graph.build.liquid_head` looking down, columns 1.5 spacings wide), the same shift
+    in every input frame, while the target still lands on the true next position. A column that sags in a rollout
+    looks like this: compressed from its bottom up, denser than any window of the data, until it leaks through
+    its container; the model learns to push it back up.
     """
     x = w.positions[:-1]
     target = w.positions[-1]
@@ -107,4 +115,19 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         dv = torch.randn(3, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * drift_std
         back = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
         x = x - back[:, None, None] * dv
+    if compression > 0:
+        x = x + squeeze_shift(x[-1], compression, spacing, generator)[None]
     return x, acceleration(target, x[-1], x[-2])
+
+
+def squeeze_shift(x: torch.Tensor, compression: float, spacing: float, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``[N, 3]`` the displacement of :func:`noisy_inputs`' ``compression`` for positions ``x`` ``[N, 3]`` (m): down
+    by ``s`` spacings per layer below, ``s`` ~ U(0, compression) drawn from ``generator``."""
+    from fluidmanip.graph.build import lattice_column, liquid_head
+
+    if spacing <= 0:
+        raise ValueError("compression needs the particle spacing (m)")
+    s = float(torch.rand((), generator=generator)) * compression
+    up = torch.tensor([0.0, 0.0, 1.0], dtype=x.dtype, device=x.device)
+    below = liquid_head(x, up, 1.5 * spacing, lattice_column(1.5))  # gravity reversed: the liquid below, in layers
+    return -(s * spacing) * below[:, None] * up

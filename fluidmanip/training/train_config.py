@@ -49,6 +49,7 @@ class TrainConfig:
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
+    compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0
@@ -121,6 +122,7 @@ class TrainConfig:
         for name in ("noise", "drift", "acceleration_skip_clip"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
+        number("compression", 0.0, strict=False, high=0.5)
         need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")
         if problems:
             # from_dict turns this into a ConfigError that names the config file.

@@ -203,3 +203,35 @@ def test_episode_set_holds_episodes_meshes_and_the_files_gravity(tiny_dataset, t
         EpisodeSet([str(tmp_path / f"short{HISTORY + 1}.h5")])
     one = EpisodeSet([str(tmp_path / f"short{HISTORY + 2}.h5")], max_episodes=1)  # exactly one window
     assert one.frames(0) == HISTORY + 2 and one.window(0, HISTORY).positions.shape[0] == HISTORY + 2
+
+
+def _column_window(layers: int = 6, side: int = 4, spacing: float = 0.006) -> Window:
+    """A still lattice block ``side`` x ``side`` x ``layers`` (bottom layer at z = 0), the same in every frame."""
+    g = np.arange(side) * spacing
+    block = np.stack(np.meshgrid(g, g, np.arange(layers) * spacing, indexing="ij"), -1).reshape(-1, 3)
+    pos = torch.tensor(block, dtype=torch.float64)[None].expand(HISTORY + 2, -1, -1).clone()
+    return Window(pos, torch.zeros((HISTORY + 1, 0, 7), dtype=torch.float64), None)
+
+
+def test_compression_squeezes_each_column_toward_its_bottom_and_the_target_undoes_it():
+    """``compression``: every input frame is shifted alike (velocities unchanged), straight down, by a share of a
+    spacing per layer below, so the bottom layer stays and the shift grows layer by layer; the target lands on
+    the true (unsqueezed) next position. The share is drawn per window, below ``compression``."""
+    spacing = 0.006
+    w = _column_window(spacing=spacing)
+    x, a = noisy_inputs(w, 0.0, torch.Generator().manual_seed(4), compression=0.2, spacing=spacing)
+    shift = x - w.positions[:-1]
+    torch.testing.assert_close(shift, shift[-1:].expand_as(shift))  # the same in every frame
+    assert shift[..., :2].abs().max() == 0 and (shift[..., 2] <= 0).all()
+    z = w.positions[0, :, 2]
+    layer = torch.round(z / spacing).long()
+    mean_shift = torch.stack([shift[-1, layer == k, 2].mean() for k in range(6)])
+    assert mean_shift[0].abs() < 1e-12 and (mean_shift[1:].diff() < 0).all()
+    s = -mean_shift[3] / (3 * spacing)  # about s per layer below, in spacings
+    assert 0.0 < s < 0.2 * 1.1
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), w.positions[-1])  # back to the truth
+    draws = {float(noisy_inputs(w, 0.0, torch.Generator().manual_seed(k), compression=0.2, spacing=spacing)[0][-1, :, 2].max())
+             for k in range(5)}
+    assert len(draws) == 5  # a new squeeze for every window
+    with pytest.raises(ValueError, match="compression needs the particle spacing"):
+        noisy_inputs(w, 0.0, torch.Generator(), compression=0.2)

@@ -123,6 +123,8 @@ def test_acceleration_skip_clip_in_g_gate_and_bounded_drag_need_their_parts():
     with pytest.raises(ValueError, match="set wall_force: normal"):
         cfg(invariant_features=True, gravity_given=True, pairwise=True, bounded_drag=True)
     assert args(pairwise=True, signed_walls=True, wall_force="normal", bounded_drag=True)["bounded_drag"] is True
+    with pytest.raises(ValueError, match="compression must be a finite number >= 0 and <= 0.5"):
+        cfg(compression=0.6)
     assert "acceleration_skip_gate" not in args() and args(acceleration_skip_gate=True)["acceleration_skip_gate"] is True
     with pytest.raises(ValueError, match="acceleration_skip_gate gates acceleration_skip"):
         cfg(invariant_features=True, gravity_given=True, acceleration_skip_gate=True)
