@@ -92,6 +92,11 @@ class FullModel(nn.Module):
             frames. A lone drop's lags are 0, so it still falls at exactly g; a block's lags are its internal
             forces, which cancel over the block only while every particle keeps the same share of them, so a gated
             block's centre of mass may drift from g by the gates' differences.
+        acceleration_skip_smooth: with ``acceleration_skip``, the skip reads each lag averaged over the particle and
+            its liquid neighbours (``ll`` edges, equal weights) instead of the particle's own. A network's error
+            in one frame is carried on by lag weights that sum to about 1, so particle-scale noise adds up frame
+            after frame into random motion (the liquid boils and leaves a still jug); the support the lags carry is
+            smooth across neighbours, the noise is not.
         bounded_drag: with ``wall_force`` ``"normal"``, the drag coefficients pass through a sigmoid and act on the
             raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
@@ -105,8 +110,11 @@ class FullModel(nn.Module):
                  pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
                  acceleration_skip: int = 0, acceleration_skip_init: float = 0.0,
                  acceleration_skip_clip: float = 0.0, bounded_drag: bool = False,
-                 acceleration_skip_gate: bool = False):
+                 acceleration_skip_gate: bool = False, acceleration_skip_smooth: bool = False):
         super().__init__()
+        if acceleration_skip_smooth and not acceleration_skip:
+            raise ValueError("acceleration_skip_smooth smooths the lags of the acceleration skip; set acceleration_skip")
+        self.acc_smooth = acceleration_skip_smooth
         if acceleration_skip_gate and not acceleration_skip:
             raise ValueError("acceleration_skip_gate gates the acceleration skip; set acceleration_skip")
         if acceleration_skip_clip and not acceleration_skip:
@@ -241,6 +249,11 @@ class FullModel(nn.Module):
             lags = g.nodes["liquid"][:, :3 * self.acc_skip.numel()].reshape(n_l, -1, 3)  # [N, L, 3] raw a - g
             if self.acc_clip:
                 lags = lags * (self.acc_clip / torch.linalg.norm(lags, dim=-1, keepdim=True).clamp_min(self.acc_clip))
+            if self.acc_smooth:
+                recv, send = g.edges["ll"][:2]
+                flat = lags.reshape(n_l, -1)
+                count = torch.ones(n_l, dtype=flat.dtype, device=flat.device).index_add_(0, recv, torch.ones_like(recv, dtype=flat.dtype))
+                lags = (flat.index_add(0, recv, flat[send]) / count[:, None]).reshape(lags.shape)
             kept = torch.einsum("l,nlc->nc", self.acc_skip.to(lags.dtype), lags)  # [N, 3] m / frame^2
             if self.skip_gate is not None:
                 kept = kept * torch.sigmoid(self.skip_gate(v["liquid"]) + GATE_OFFSET)

@@ -103,6 +103,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
             args["acceleration_skip_clip"] = cfg.acceleration_skip_clip * float(torch.linalg.norm(torch.as_tensor(settings.gravity)))
         if cfg.acceleration_skip_gate:
             args["acceleration_skip_gate"] = True
+        if cfg.acceleration_skip_smooth:
+            args["acceleration_skip_smooth"] = True
     if cfg.bounded_drag:
         args["bounded_drag"] = True
     if cfg.head_scaled:

@@ -407,6 +407,34 @@ def test_acceleration_skip_gate_starts_open_scales_the_skip_and_leaves_free_fall
         _model(True, acceleration_skip_gate=True)
 
 
+def test_acceleration_skip_smooth_reads_the_lags_averaged_over_neighbours(rng):
+    """``acceleration_skip_smooth``: the skip reads each lag as the mean over the particle and its ``ll`` neighbours, so
+    a support shared by every particle passes whole and one particle's kick is spread thin."""
+    x, poses, meshes = _cluster(rng)
+    g = _graph(x, poses, meshes)
+    base = _model(True)
+    m = _model(True, acceleration_skip=4, acceleration_skip_smooth=True)
+    m.load_state_dict(base.state_dict(), strict=False)
+    with torch.no_grad():
+        m.acc_skip.copy_(torch.tensor([0.4, 0.3, 0.2, 0.1]))
+    n = len(g.nodes["liquid"])
+    lags = torch.tensor(rng.normal(size=(n, 4, 3))) * 1e-3
+    g.nodes["liquid"][:, :12] = lags.reshape(n, 12).to(g.nodes["liquid"].dtype)
+    recv, send = g.edges["ll"][:2]
+    assert recv.numel() > n
+    want = torch.zeros_like(lags)
+    for i in range(n):
+        group = torch.cat([torch.tensor([i]), send[recv == i]])
+        want[i] = lags[group].mean(0)
+    expect = torch.einsum("l,nlc->nc", m.acc_skip.detach(), want) / m.target.std
+    torch.testing.assert_close(m(g).detach() - base(g).detach(), expect, atol=1e-9, rtol=1e-6)
+    g.nodes["liquid"][:, :12] = torch.tensor([0.0, 0.0, 2.7e-3]).repeat(4)  # a shared support passes whole
+    torch.testing.assert_close(m(g).detach() - base(g).detach(),
+                               (torch.tensor([0.0, 0.0, 2.7e-3]) / m.target.std).expand(n, 3), atol=1e-9, rtol=1e-6)
+    with pytest.raises(ValueError, match="set acceleration_skip"):
+        _model(True, acceleration_skip_smooth=True)
+
+
 def test_acceleration_skip_needs_lags():
     with pytest.raises(ValueError, match="acceleration_skip must lie in 0 .. 4"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
