@@ -12,6 +12,8 @@ stored in its buffers, to a normalized acceleration; :attr:`target` holds the ou
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -21,6 +23,8 @@ from fluidmanip.models.mlp import MLP, EdgeMLP, Normalizer, scatter_sum
 NODE_DIMS = {"liquid": 15, "object": 32, "mesh": 17}
 EDGE_DIMS = {"ll": 4, "ol": 8, "om": 4, "mo": 4}
 DRAG_OFFSET = 4.0
+COULOMB_MU = 0.3
+"""``wall_force: coulomb``: the friction coefficient at initialization."""
 GATE_OFFSET = 4.0
 """``acceleration_skip_gate``: the gate is ``sigmoid(MLP(v_i) + GATE_OFFSET)``, so it starts open (0.98) and the skip
 starts as it would without it."""
@@ -97,7 +101,12 @@ class FullModel(nn.Module):
             in one frame is carried on by lag weights that sum to about 1, so particle-scale noise adds up frame
             after frame into random motion (the liquid boils and leaves a still jug); the support the lags carry is
             smooth across neighbours, the noise is not.
-        bounded_drag: with ``wall_force`` ``"normal"``, the drag coefficients pass through a sigmoid and act on the
+        wall_force ``"coulomb"``: the ``"normal"`` wall plus a tangential hold, a decoded vector's part along the
+            surface, with hold and drag together no longer than ``mu`` times the push (``mu = softplus(.)``, one
+            learned scalar, starting at ``COULOMB_MU``; no hold where the wall pulls). The ground truth's walls
+            have Coulomb friction (``wall_friction``): a wall holds liquid on a slope only as hard as it presses on
+            it, so a jug holds its liquid while it stands and lets it slide out once it turns.
+        bounded_drag: with ``wall_force`` ``"normal"`` or ``"coulomb"``, the drag coefficients pass through a sigmoid and act on the
             raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
             sends a particle back faster than it came, and above 2 the bounce grows every frame (a period-2
@@ -121,8 +130,8 @@ class FullModel(nn.Module):
             raise ValueError("acceleration_skip_clip limits the lags of the acceleration skip; set acceleration_skip")
         if acceleration_skip_clip < 0:
             raise ValueError(f"acceleration_skip_clip must be at least 0, got {acceleration_skip_clip}")
-        if bounded_drag and wall_force != "normal":
-            raise ValueError("bounded_drag bounds the drag of normal walls; set wall_force 'normal'")
+        if bounded_drag and wall_force not in ("normal", "coulomb"):
+            raise ValueError("bounded_drag bounds the drag of normal walls; set wall_force 'normal' or 'coulomb'")
         self.acc_clip = float(acceleration_skip_clip)
         self.bounded_drag = bounded_drag
         if acceleration_skip_init and not acceleration_skip:
@@ -133,10 +142,10 @@ class FullModel(nn.Module):
         if head_scaled and not pairwise:
             raise ValueError("head_scaled scales the pair and wall forces of pairwise decoding; set pairwise")
         self.head_scaled = head_scaled
-        if wall_force not in ("free", "normal"):
-            raise ValueError(f"wall_force must be 'free' or 'normal', got {wall_force!r}")
-        if wall_force == "normal" and not (pairwise and ol_dim == 12):
-            raise ValueError("wall_force 'normal' needs pairwise decoding and the invariant, signed liquid-object "
+        if wall_force not in ("free", "normal", "coulomb"):
+            raise ValueError(f"wall_force must be 'free', 'normal' or 'coulomb', got {wall_force!r}")
+        if wall_force != "free" and not (pairwise and ol_dim == 12):
+            raise ValueError(f"wall_force {wall_force!r} needs pairwise decoding and the invariant, signed liquid-object "
                              f"features (ol_dim 12), got pairwise={pairwise}, ol_dim {ol_dim}")
         self.wall_force = wall_force
         if pairwise and ll_dim != 7:
@@ -182,8 +191,10 @@ class FullModel(nn.Module):
             self.pair_decoder = MLP(latent + 1, 3 if head_scaled else 2, latent, layers, norm=False)
             # w_ik of a liquid-object edge ("normal": its gamma, delta_t, delta_n); head_scaled: the push's part
             # per layer of head follows it (free: 3 more components; normal: one more gamma)
-            wall_out = 3 + (3 if wall_force == "free" else 1) * head_scaled
+            wall_out = 3 + (3 if wall_force == "free" else 1) * head_scaled + 3 * (wall_force == "coulomb")
             self.wall_decoder = MLP(latent, wall_out, latent, layers, norm=False)
+            if wall_force == "coulomb":
+                self.mu = nn.Parameter(torch.tensor(math.log(math.expm1(COULOMB_MU))))  # softplus(mu) = COULOMB_MU
         else:
             self.decoder = MLP(latent, 3, latent, layers, norm=False)
         self.skip = None
@@ -235,9 +246,11 @@ class FullModel(nn.Module):
             walls = self.wall_decoder(e["ol"])
             if self.head_scaled:
                 h = g.nodes["liquid"][idx["ol"][0], -1:]  # [E, 1] the receiving particle's head, in layers
-                k = walls.shape[1] - 3  # head parts: 3 (free) or 1 (normal)
-                walls = torch.cat([walls[:, :k] + h * walls[:, 3:], walls[:, k:3]], -1)
-            if self.wall_force == "normal":
+                if self.wall_force == "free":  # the vector, then its part per layer of head
+                    walls = walls[:, :3] + h * walls[:, 3:6]
+                else:  # gamma's part per layer of head comes last
+                    walls = torch.cat([walls[:, :1] + h * walls[:, -1:], walls[:, 1:-1]], -1)
+            if self.wall_force != "free":
                 walls = self._normal_walls(g, walls)
             out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + scatter_sum(walls, idx["ol"][0], n_l)
             # The sums above are accelerations in target standard deviations; the normalized target is
@@ -268,20 +281,33 @@ class FullModel(nn.Module):
     def _normal_walls(self, g: Graph, coef: torch.Tensor) -> torch.Tensor:
         """``[E, 3]`` normalized wall forces ``sigma (gamma n + delta_t u_t + delta_n u_n) / std`` of the liquid-object
         edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``); with
-        ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta - DRAG_OFFSET)`` on the raw ``u``."""
+        ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta - DRAG_OFFSET)`` on the raw
+        ``u``. ``"coulomb"``: ``coef`` ``[E, 6]`` adds a vector ``t`` whose part along the surface, ``sigma t_t``,
+        joins the tangential drag, and the two together are shortened to at most ``mu max(sigma gamma, 0)``."""
         raw = g.edges["ol"][2]  # [c - p, c - com, |c - p|, |c - com|, coming relative displacement, signed distance]
         out_of_solid = torch.where(raw[:, 11:12] < 0, 1.0, -1.0).to(raw.dtype)  # inside: the way out is towards c
         n = out_of_solid * raw[:, :3] / raw[:, 6:7].clamp_min(1e-12)  # unit, from the wall into the liquid
         sigma = self.target.std.mean()
+        # Everything is built in m / frame^2 in one isotropic scale and only then divided by the per-axis std, so a
+        # normal force stays normal.
         if self.bounded_drag:
             u = raw[:, 8:11]  # raw m / frame: k = 1 gives the particle the surface's coming motion
             u_n = (u * n).sum(-1, keepdim=True) * n
             k = torch.sigmoid(coef[:, 1:3] - DRAG_OFFSET)
-            return (sigma * coef[:, :1] * n + k[:, :1] * (u - u_n) + k[:, 1:2] * u_n) / self.target.std
-        u = raw[:, 8:11] / self.in_norm["ol"].std[8:11].mean()  # one scale for all axes keeps the split exact
-        u_n = (u * n).sum(-1, keepdim=True) * n
-        # Built in one isotropic scale and only then divided by the per-axis std, so a normal force stays normal.
-        return sigma * (coef[:, :1] * n + coef[:, 1:2] * (u - u_n) + coef[:, 2:3] * u_n) / self.target.std
+            drag_t, drag_n = k[:, :1] * (u - u_n), k[:, 1:2] * u_n
+        else:
+            u = raw[:, 8:11] / self.in_norm["ol"].std[8:11].mean()  # one scale for all axes keeps the split exact
+            u_n = (u * n).sum(-1, keepdim=True) * n
+            drag_t, drag_n = sigma * coef[:, 1:2] * (u - u_n), sigma * coef[:, 2:3] * u_n
+        push = sigma * coef[:, :1]  # [E, 1] m / frame^2 along n
+        tangential = drag_t
+        if self.wall_force == "coulomb":
+            t = coef[:, 3:6]
+            tangential = tangential + sigma * (t - (t * n).sum(-1, keepdim=True) * n)
+            limit = torch.nn.functional.softplus(self.mu) * push.clamp_min(0.0)
+            length = torch.linalg.norm(tangential, dim=-1, keepdim=True)
+            tangential = tangential * torch.clamp(limit / length.clamp_min(1e-20), max=1.0)
+        return (push * n + drag_n + tangential) / self.target.std
 
     def _pair_forces(self, g: Graph, v: torch.Tensor, x_ll: torch.Tensor, idx: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
         """``[N, 3]`` sums over each particle's neighbours of ``alpha_ij d_ij + beta_ij u_ij`` (antisymmetric in ij)."""

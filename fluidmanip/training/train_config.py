@@ -23,7 +23,7 @@ class TrainConfig:
     processor_steps: int = 10  # message-passing blocks P (paper: 10)
     mlp_layers: int = 2  # hidden layers per MLP (paper: 2)
     pairwise: bool = False  # full / ablated: accelerations decoded as pair forces (equal and opposite) plus wall forces, so a splash in flight falls at the given gravity (needs invariant_features)
-    wall_force: str = "free"  # pairwise: "free" (a wall force is any vector its edge decodes to) or "normal" (along the wall's normal plus drag against relative motion, so walls cannot hold liquid on a slope; needs signed_walls)
+    wall_force: str = "free"  # pairwise: "free" (a wall force is any vector its edge decodes to) or "normal" (along the wall's normal plus drag against relative motion, so walls cannot hold liquid on a slope; needs signed_walls) or "coulomb" (normal plus a tangential hold no stronger than a learned friction coefficient times the push)
     linear_skip: bool = False  # full / ablated: a linear map of the normalized node and liquid-object features added to the output
     r_liquid: float = 1.8  # liquid-liquid radius in particle spacings (settled pours: 12.7 neighbours at 1.75, 18.0 at 2.0; results/radii)
     r_object: float = 2.4  # liquid-object radius in particle spacings (paper's r_ol / r_l = 0.19 / 0.12)
@@ -109,9 +109,10 @@ class TrainConfig:
              "acceleration_skip_gate gates acceleration_skip; set acceleration_skip: true")
         need(not self.acceleration_skip_smooth or self.acceleration_skip,
              "acceleration_skip_smooth smooths the lags of acceleration_skip; set acceleration_skip: true")
-        need(not self.bounded_drag or self.wall_force == "normal",
-             "bounded_drag bounds the drag of normal walls; set wall_force: normal")
-        need(self.wall_force in ("free", "normal"), f"wall_force must be 'free' or 'normal', got {self.wall_force!r}")
+        need(not self.bounded_drag or self.wall_force in ("normal", "coulomb"),
+             "bounded_drag bounds the drag of normal walls; set wall_force: normal or coulomb")
+        need(self.wall_force in ("free", "normal", "coulomb"),
+             f"wall_force must be 'free', 'normal' or 'coulomb', got {self.wall_force!r}")
         need(self.wall_force == "free" or (self.pairwise and self.signed_walls),
              "wall_force 'normal' shapes the wall forces of pairwise decoding and reads the signed distance; set "
              "pairwise: true and signed_walls: true")

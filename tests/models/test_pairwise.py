@@ -214,6 +214,55 @@ def test_bounded_drag_takes_away_at_most_the_relative_motion(rng, tilt):
         _model(True, bounded_drag=True)
 
 
+@pytest.mark.parametrize("tilt", [0.0, 0.5])
+def test_coulomb_walls_hold_along_the_surface_no_harder_than_mu_times_the_push(rng, tilt):
+    """``wall_force: coulomb`` with the decoder's (gamma, delta_t, delta_n, t) fixed and no drag: the push is gamma
+    along the face normal; the hold is t's part along the face, kept whole while it is shorter than mu times the
+    push, shortened to that length (its direction kept) when longer, and 0 where the wall pulls (gamma < 0)."""
+    from fluidmanip.models.full import COULOMB_MU
+
+    (x, poses, meshes), slab = _slab_scene(rng, tilt)
+    g = _graph(x, poses, meshes)
+    fresh = build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
+                        wall_force="coulomb")
+    assert float(torch.nn.functional.softplus(fresh.mu.detach())) == pytest.approx(COULOMB_MU)
+    m = _model(True, wall_force="coulomb")
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    recv = g.edges["ol"][0]
+    n = _normals(slab, x[-1, recv].numpy())
+    touched, counts = torch.unique(recv, return_counts=True)
+    single = torch.isin(recv, touched[counts == 1])
+    assert single.sum() > 5
+    sigma = m.target.std.mean()
+    mu = torch.nn.functional.softplus(m.mu).detach()
+    t = torch.tensor(rng.normal(size=(len(recv), 3)))
+    t_t = t - (t * n).sum(-1, keepdim=True) * n
+
+    def walls(gamma, scale):
+        coef = torch.cat([torch.full((len(recv), 1), gamma, dtype=torch.float64), torch.zeros((len(recv), 2), dtype=torch.float64),
+                          scale * t], -1)
+        m.wall_decoder._forward_hooks.clear()
+        m.wall_decoder.register_forward_hook(lambda mod, inp, out: coef.clone())
+        a = m.target.std * (m(g).detach() + m.target.mean / m.target.std)  # the walls' share, m / frame^2
+        return a[recv][single]
+
+    for gamma, scale in ((2.0, 0.01), (2.0, 100.0), (-2.0, 100.0)):
+        a = walls(gamma, scale)
+        normal = (a * n[single]).sum(-1, keepdim=True)
+        torch.testing.assert_close(normal, torch.full_like(normal, sigma * gamma), atol=1e-9, rtol=1e-6)
+        hold = a - normal * n[single]
+        want = sigma * scale * t_t[single]
+        if gamma < 0:
+            want = torch.zeros_like(want)
+        else:
+            limit = mu * sigma * gamma
+            want = want * torch.clamp(limit / want.norm(dim=-1, keepdim=True), max=1.0)
+        torch.testing.assert_close(hold, want, atol=1e-9, rtol=1e-6)
+    assert (walls(2.0, 100.0) - walls(2.0, 0.01)).norm(dim=-1).max() > 1e-4  # both regimes were reached
+    big = walls(2.0, 100.0)
+    assert torch.allclose((big - (big * n[single]).sum(-1, keepdim=True) * n[single]).norm(dim=-1), mu * sigma * 2.0)
+
+
 def test_a_normal_wall_cannot_hold_a_particle_on_a_slope(rng):
     """Whatever the weights, a still particle on a tilted face (no relative motion) feels wall forces along the
     face normal only, so gravity's component along the slope is left unbalanced; a free wall force has a
@@ -239,7 +288,7 @@ def test_a_normal_wall_cannot_hold_a_particle_on_a_slope(rng):
 def test_normal_walls_need_pairwise_and_the_signed_features():
     with pytest.raises(ValueError, match="ol_dim 12"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=11, pairwise=True, wall_force="normal")
-    with pytest.raises(ValueError, match="free' or 'normal"):
+    with pytest.raises(ValueError, match="'free', 'normal' or 'coulomb'"):
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True, wall_force="glue")
 
 

@@ -142,7 +142,7 @@ def test_head_scaled_needs_pairwise_and_the_head_feature():
 def test_normal_walls_need_pairwise_and_signed_walls():
     with pytest.raises(ValueError, match="set pairwise: true and signed_walls: true"):
         cfg(invariant_features=True, gravity_given=True, pairwise=True, wall_force="normal")
-    with pytest.raises(ValueError, match="wall_force must be 'free' or 'normal'"):
+    with pytest.raises(ValueError, match="wall_force must be 'free', 'normal' or 'coulomb'"):
         cfg(wall_force="sticky")
 
 
