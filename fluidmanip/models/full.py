@@ -106,6 +106,11 @@ class FullModel(nn.Module):
             learned scalar, starting at ``COULOMB_MU``; no hold where the wall pulls). The ground truth's walls
             have Coulomb friction (``wall_friction``): a wall holds liquid on a slope only as hard as it presses on
             it, so a jug holds its liquid while it stands and lets it slide out once it turns.
+        wall_barrier: with ``wall_force`` ``"normal"`` or ``"coulomb"``, a particle inside a wall's solid is also pushed
+            out along the normal by ``k`` times its depth (m / frame^2 per m; ``k = softplus(.)``, one learned scalar
+            starting at 1: out in about a frame, as the ground truth's collision step puts it back on the surface).
+            The data never show a particle inside a wall, so a decoder has nothing to learn that push from; a
+            still jug's bottom layer, pressed in by its neighbours, went on through (round 9).
         bounded_drag: with ``wall_force`` ``"normal"`` or ``"coulomb"``, the drag coefficients pass through a sigmoid and act on the
             raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
@@ -119,8 +124,11 @@ class FullModel(nn.Module):
                  pairwise: bool = False, wall_force: str = "free", head_scaled: bool = False,
                  acceleration_skip: int = 0, acceleration_skip_init: float = 0.0,
                  acceleration_skip_clip: float = 0.0, bounded_drag: bool = False,
-                 acceleration_skip_gate: bool = False, acceleration_skip_smooth: bool = False):
+                 acceleration_skip_gate: bool = False, acceleration_skip_smooth: bool = False,
+                 wall_barrier: bool = False):
         super().__init__()
+        if wall_barrier and wall_force not in ("normal", "coulomb"):
+            raise ValueError("wall_barrier pushes along the normal of normal walls; set wall_force 'normal' or 'coulomb'")
         if acceleration_skip_smooth and not acceleration_skip:
             raise ValueError("acceleration_skip_smooth smooths the lags of the acceleration skip; set acceleration_skip")
         self.acc_smooth = acceleration_skip_smooth
@@ -148,6 +156,7 @@ class FullModel(nn.Module):
             raise ValueError(f"wall_force {wall_force!r} needs pairwise decoding and the invariant, signed liquid-object "
                              f"features (ol_dim 12), got pairwise={pairwise}, ol_dim {ol_dim}")
         self.wall_force = wall_force
+        self.barrier = None
         if pairwise and ll_dim != 7:
             raise ValueError("pairwise decoding needs the invariant liquid-liquid features (ll_dim 7: offset, distance, "
                              f"relative velocity), got ll_dim {ll_dim}")
@@ -193,6 +202,8 @@ class FullModel(nn.Module):
             # per layer of head follows it (free: 3 more components; normal: one more gamma)
             wall_out = 3 + (3 if wall_force == "free" else 1) * head_scaled + 3 * (wall_force == "coulomb")
             self.wall_decoder = MLP(latent, wall_out, latent, layers, norm=False)
+            if wall_barrier:
+                self.barrier = nn.Parameter(torch.tensor(math.log(math.expm1(1.0))))  # softplus = 1 / frame^2
             if wall_force == "coulomb":
                 self.mu = nn.Parameter(torch.tensor(math.log(math.expm1(COULOMB_MU))))  # softplus(mu) = COULOMB_MU
         else:
@@ -300,6 +311,8 @@ class FullModel(nn.Module):
             u_n = (u * n).sum(-1, keepdim=True) * n
             drag_t, drag_n = sigma * coef[:, 1:2] * (u - u_n), sigma * coef[:, 2:3] * u_n
         push = sigma * coef[:, :1]  # [E, 1] m / frame^2 along n
+        if self.barrier is not None:
+            push = push + torch.nn.functional.softplus(self.barrier) * torch.clamp(-raw[:, 11:12], min=0.0)
         tangential = drag_t
         if self.wall_force == "coulomb":
             t = coef[:, 3:6]

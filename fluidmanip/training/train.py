@@ -107,6 +107,8 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
             args["acceleration_skip_smooth"] = True
     if cfg.bounded_drag:
         args["bounded_drag"] = True
+    if cfg.wall_barrier:
+        args["wall_barrier"] = True
     if cfg.head_scaled:
         args["head_scaled"] = True  # the head is the last liquid feature (build_graph appends it last)
     return args

@@ -40,6 +40,7 @@ class TrainConfig:
     acceleration_skip_clip: float = 0.0  # acceleration_skip: the longest lag the skip reads, in g (longer lags keep their direction; 0: no limit), so a landing's kick is not carried on
     acceleration_skip_gate: bool = False  # acceleration_skip: each particle's skip scaled by a gate in (0, 1) from its latent, so liquid leaving a wall can drop its last support at once
     acceleration_skip_smooth: bool = False  # acceleration_skip: the skip reads each lag averaged over the particle and its liquid neighbours, so one frame's particle-scale error is not carried on
+    wall_barrier: bool = False  # wall_force normal / coulomb: a particle inside a wall's solid is pushed out by a learned stiffness (starting at 1 / frame^2) times its depth
     bounded_drag: bool = False  # wall_force "normal": drag coefficients in (0, 1) on the raw relative motion, so a wall can stop a particle's motion relative to it but never reverse it
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
     density_feature: bool = False  # the kernel density of each particle's neighbourhood (compression) as a liquid feature
@@ -109,6 +110,8 @@ class TrainConfig:
              "acceleration_skip_gate gates acceleration_skip; set acceleration_skip: true")
         need(not self.acceleration_skip_smooth or self.acceleration_skip,
              "acceleration_skip_smooth smooths the lags of acceleration_skip; set acceleration_skip: true")
+        need(not self.wall_barrier or self.wall_force in ("normal", "coulomb"),
+             "wall_barrier pushes along the normal of normal walls; set wall_force: normal or coulomb")
         need(not self.bounded_drag or self.wall_force in ("normal", "coulomb"),
              "bounded_drag bounds the drag of normal walls; set wall_force: normal or coulomb")
         need(self.wall_force in ("free", "normal", "coulomb"),

@@ -263,6 +263,31 @@ def test_coulomb_walls_hold_along_the_surface_no_harder_than_mu_times_the_push(r
     assert torch.allclose((big - (big * n[single]).sum(-1, keepdim=True) * n[single]).norm(dim=-1), mu * sigma * 2.0)
 
 
+@pytest.mark.parametrize("wall_force", ["normal", "coulomb"])
+def test_wall_barrier_pushes_a_particle_out_of_the_solid_by_its_depth(rng, wall_force):
+    """``wall_barrier``: with the decoder silent, a particle inside the slab is pushed along the face normal by its
+    depth times the stiffness (1 / frame^2 at the start), one outside feels nothing; refused for free walls."""
+    (x, poses, meshes), slab = _slab_scene(rng, 0.3)
+    g = _graph(x, poses, meshes)
+    m = _model(True, wall_force=wall_force, wall_barrier=True)
+    with torch.no_grad():
+        m.barrier.fill_(float(np.log(np.expm1(1.0))))
+    m.pair_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    m.wall_decoder.register_forward_hook(lambda mod, inp, out: torch.zeros_like(out))
+    recv = g.edges["ol"][0]
+    touched, counts = torch.unique(recv, return_counts=True)
+    single = torch.isin(recv, touched[counts == 1])
+    sd = g.edges["ol"][2][:, 11]
+    n = _normals(slab, x[-1, recv].numpy())
+    g.edges["ol"][2][:, 8:11] = 0.0  # no relative motion: no drag either
+    a = m.target.std * (m(g).detach() + m.target.mean / m.target.std)
+    want = torch.clamp(-sd, min=0.0)[:, None] * n
+    assert (sd[single] < 0).any() and (sd[single] > 0).any()
+    torch.testing.assert_close(a[recv][single], want[single], atol=1e-9, rtol=1e-6)
+    with pytest.raises(ValueError, match="set wall_force 'normal' or 'coulomb'"):
+        _model(True, wall_barrier=True)
+
+
 def test_a_normal_wall_cannot_hold_a_particle_on_a_slope(rng):
     """Whatever the weights, a still particle on a tilted face (no relative motion) feels wall forces along the
     face normal only, so gravity's component along the slope is left unbalanced; a free wall force has a
