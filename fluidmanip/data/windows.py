@@ -79,7 +79,7 @@ class EpisodeSet:
 
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
-                 spacing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                 spacing: float = 0.0, lag_offset_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -102,6 +102,12 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     in every input frame, while the target still lands on the true next position. A column that sags in a rollout
     looks like this: compressed from its bottom up, denser than any window of the data, until it leaks through
     its container; the model learns to push it back up.
+
+    ``lag_offset_std`` (m / frame^2): one acceleration offset ``b`` ~ N(0, lag_offset_std^2) per axis for the whole
+    window, added to every acceleration of the input history while the last position and velocity stay (frame
+    t-j moves by ``j (j - 1) / 2 b``) and the target is unchanged. A learned liquid that keeps holding itself up
+    by its last accelerations where nothing holds it (in a jug turned over) looks like this; the model learns
+    that a support its walls and neighbours do not explain is not to be kept.
     """
     x = w.positions[:-1]
     target = w.positions[-1]
@@ -117,6 +123,10 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         x = x - back[:, None, None] * dv
     if compression > 0:
         x = x + squeeze_shift(x[-1], compression, spacing, generator)[None]
+    if lag_offset_std > 0:
+        b = torch.randn(3, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * lag_offset_std
+        j = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
+        x = x + (0.5 * j * (j - 1))[:, None, None] * b
     return x, acceleration(target, x[-1], x[-2])
 
 

@@ -135,8 +135,8 @@ def warm_start(model: torch.nn.Module, path: str | Path, variant: str, apply: bo
 
 def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int, t: int, unroll: int, noise_std: float,
                     generator: torch.Generator, noise_correction: float = 0.0,
-                    drift_std: float = 0.0, compression: float = 0.0,
-                    spacing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    drift_std: float = 0.0, compression: float = 0.0, spacing: float = 0.0,
+                    lag_offset_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
     without gradient, so the loss step sees the model's own drift.
 
@@ -148,7 +148,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
     from fluidmanip.simulator import advance
 
     w = episodes.window(i, t)
-    x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std, compression, spacing)
+    x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std, compression, spacing, lag_offset_std)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
@@ -163,7 +163,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: float, windows: list[tuple],
                generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0,
                noise_correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
-               spacing: float = 0.0) -> torch.Tensor:
+               spacing: float = 0.0, lag_offset_std: float = 0.0) -> torch.Tensor:
     """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
     or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
@@ -171,7 +171,7 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
         i, t = win[0], win[1]
         unroll = win[2] if len(win) > 2 else 0
         x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction,
-                                      drift_std, compression, spacing)
+                                      drift_std, compression, spacing, lag_offset_std)
         graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
         g = gravity_tensor(settings, a)
         targets.append(a if g is None else a - g)
@@ -310,6 +310,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, **model_args).to(device)
     noise_std = cfg.noise * episodes.spacing
+    lag_offset_std = cfg.lag_offset * float(np.linalg.norm(episodes.gravity_frame)) if cfg.lag_offset else 0.0
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_init)
     rng = np.random.default_rng([cfg.seed, rank])
     gen = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
@@ -324,7 +325,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     else:
         fit_normalizers(model, episodes, lambda x, u, m: make_graph(settings, x, u, m), noise_std, cfg.stats_samples, cfg.seed,
                         target_shift=settings.gravity, noise_correction=cfg.noise_correction,
-                        drift_std=cfg.drift * episodes.spacing, compression=cfg.compression, spacing=episodes.spacing)
+                        drift_std=cfg.drift * episodes.spacing, compression=cfg.compression, spacing=episodes.spacing,
+                        lag_offset_std=lag_offset_std)
         if cfg.init_from is not None:
             # After the fit: the normalizers the warm weights were trained with replace the fresh statistics.
             copied, fresh = warm_start(model, cfg.init_from, cfg.model)
@@ -366,7 +368,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         windows = [sample_window(episodes, rng, cfg.pushforward if step >= cfg.pushforward_after else 0)
                    for _ in range(cfg.batch_size)]
         loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta,
-                          cfg.noise_correction, cfg.drift * episodes.spacing, cfg.compression, episodes.spacing)
+                          cfg.noise_correction, cfg.drift * episodes.spacing, cfg.compression, episodes.spacing,
+                          lag_offset_std)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

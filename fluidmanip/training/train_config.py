@@ -52,6 +52,7 @@ class TrainConfig:
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
+    lag_offset: float = 0.0  # std (in g, per axis) of one acceleration offset per window added to the whole liquid's acceleration history, last position and velocity kept, target unchanged: a remembered support that nothing explains is not to be kept
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0
@@ -112,6 +113,7 @@ class TrainConfig:
              "acceleration_skip_smooth smooths the lags of acceleration_skip; set acceleration_skip: true")
         need(not self.wall_barrier or self.wall_force in ("normal", "coulomb"),
              "wall_barrier pushes along the normal of normal walls; set wall_force: normal or coulomb")
+        need(not self.lag_offset or self.gravity_given, "lag_offset is given in units of gravity; set gravity_given: true")
         need(not self.bounded_drag or self.wall_force in ("normal", "coulomb"),
              "bounded_drag bounds the drag of normal walls; set wall_force: normal or coulomb")
         need(self.wall_force in ("free", "normal", "coulomb"),
@@ -126,7 +128,7 @@ class TrainConfig:
         need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
         for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
             number(name, 0.0)
-        for name in ("noise", "drift", "acceleration_skip_clip"):
+        for name in ("noise", "drift", "acceleration_skip_clip", "lag_offset"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
         number("compression", 0.0, strict=False, high=0.5)

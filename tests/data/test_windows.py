@@ -235,3 +235,18 @@ def test_compression_squeezes_each_column_toward_its_bottom_and_the_target_undoe
     assert len(draws) == 5  # a new squeeze for every window
     with pytest.raises(ValueError, match="compression needs the particle spacing"):
         noisy_inputs(w, 0.0, torch.Generator(), compression=0.2)
+
+
+def test_lag_offset_shifts_every_history_acceleration_alike_and_keeps_the_last_state_and_the_target(window):
+    """``lag_offset_std``: every acceleration of the input history gains one offset ``b`` (the same for every particle),
+    while the last position, the last velocity and the target acceleration stay those of the data."""
+    clean_x, clean_a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(5))
+    x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(5), lag_offset_std=1e-3)
+    torch.testing.assert_close(x[-1], clean_x[-1], rtol=0, atol=0)
+    torch.testing.assert_close(x[-1] - x[-2], clean_x[-1] - clean_x[-2], rtol=0, atol=1e-12)
+    torch.testing.assert_close(a, clean_a, rtol=0, atol=1e-12)
+    acc = x[2:] - 2 * x[1:-1] + x[:-2]
+    clean = clean_x[2:] - 2 * clean_x[1:-1] + clean_x[:-2]
+    b = (acc - clean)[-1, 0]
+    assert b.abs().max() > 1e-5
+    torch.testing.assert_close(acc - clean, b.expand_as(acc), rtol=0, atol=1e-9)
