@@ -131,6 +131,10 @@ def test_acceleration_skip_clip_in_g_gate_and_bounded_drag_need_their_parts():
     assert args(pairwise=True, signed_walls=True, wall_force="coulomb", wall_barrier=True)["wall_barrier"] is True
     with pytest.raises(ValueError, match="wall_barrier pushes along the normal"):
         cfg(invariant_features=True, gravity_given=True, pairwise=True, wall_barrier=True)
+    with pytest.raises(ValueError, match="lag_offset is given in units of gravity"):
+        cfg(lag_offset=0.3)
+    with pytest.raises(ValueError, match="lag_offset must be a finite number >= 0"):
+        cfg(gravity_given=True, lag_offset=-0.1)
     assert "acceleration_skip_gate" not in args() and args(acceleration_skip_gate=True)["acceleration_skip_gate"] is True
     with pytest.raises(ValueError, match="acceleration_skip_gate gates acceleration_skip"):
         cfg(invariant_features=True, gravity_given=True, acceleration_skip_gate=True)
