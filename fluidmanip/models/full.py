@@ -226,8 +226,14 @@ class FullModel(nn.Module):
         """The raw feature matrix behind each input normalizer."""
         return {k: (g.nodes[k] if k in g.nodes else g.edges[k][2]) for k in self.in_norm}
 
-    def forward(self, g: Graph) -> torch.Tensor:
-        """Normalized accelerations ``[N, 3]`` of the liquid nodes of ``g``."""
+    def forward(self, g: Graph, parts: dict | None = None) -> torch.Tensor:
+        """Normalized accelerations ``[N, 3]`` of the liquid nodes of ``g``.
+
+        ``parts``: a dict to fill with each term's share of the output as ``[N, 3]`` accelerations in m / frame^2
+        (the output's own units, before the target's mean is added back): ``pairs``, ``walls`` (with normal or
+        Coulomb walls split into ``push``, ``drag`` and ``hold``), ``skip`` (the acceleration lags), ``linear``
+        (``linear_skip``) and ``mean`` (the constant shift); without pairwise decoding, ``decoder``. They sum to
+        ``std * output``. The output is the same whether it is given or not."""
         x_nodes = {k: self.in_norm[k](g.nodes[k]) for k in self.node_sets}
         x_edges = {k: self.in_norm[k](g.edges[k][2]) for k in self.edge_sets}
         v = {k: self.node_enc[k](x) for k, x in x_nodes.items()}
@@ -261,14 +267,24 @@ class FullModel(nn.Module):
                     walls = walls[:, :3] + h * walls[:, 3:6]
                 else:  # gamma's part per layer of head comes last
                     walls = torch.cat([walls[:, :1] + h * walls[:, -1:], walls[:, 1:-1]], -1)
+            edge_parts = {} if parts is not None else None
             if self.wall_force != "free":
-                walls = self._normal_walls(g, walls)
-            out = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"]) + scatter_sum(walls, idx["ol"][0], n_l)
+                walls = self._normal_walls(g, walls, edge_parts)
+            pairs = self._pair_forces(g, v["liquid"], x_edges["ll"], idx["ll"])
+            wall_sum = scatter_sum(walls, idx["ol"][0], n_l)
             # The sums above are accelerations in target standard deviations; the normalized target is
             # (a - mean) / std, so the mean enters as one constant shift (which no pair has to cancel).
-            out = out - self.target.mean / self.target.std
+            shift = -self.target.mean / self.target.std
+            out = pairs + wall_sum + shift
+            if parts is not None:
+                std = self.target.std
+                parts.update(pairs=pairs * std, walls=wall_sum * std, mean=(shift * std).expand(n_l, 3))
+                for k, per_edge in edge_parts.items():
+                    parts[k] = scatter_sum(per_edge, idx["ol"][0], n_l)
         else:
             out = self.decoder(v["liquid"])
+            if parts is not None:
+                parts["decoder"] = out * self.target.std
         if self.acc_skip is not None:
             lags = g.nodes["liquid"][:, :3 * self.acc_skip.numel()].reshape(n_l, -1, 3)  # [N, L, 3] raw a - g
             if self.acc_clip:
@@ -282,19 +298,27 @@ class FullModel(nn.Module):
             if self.skip_gate is not None:
                 kept = kept * torch.sigmoid(self.skip_gate(v["liquid"]) + GATE_OFFSET)
             out = out + kept / self.target.std
+            if parts is not None:
+                parts["skip"] = kept
         if self.skip is not None:
+            linear = torch.zeros_like(out)
             if "liquid" in self.skip:
-                out = out + self.skip["liquid"](x_nodes["liquid"])
+                linear = linear + self.skip["liquid"](x_nodes["liquid"])
             if "ol" in self.skip:
-                out = out + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
+                linear = linear + scatter_sum(self.skip["ol"](x_edges["ol"]), idx["ol"][0], n_l)
+            out = out + linear
+            if parts is not None:
+                parts["linear"] = linear * self.target.std
         return out
 
-    def _normal_walls(self, g: Graph, coef: torch.Tensor) -> torch.Tensor:
+    def _normal_walls(self, g: Graph, coef: torch.Tensor, parts: dict | None = None) -> torch.Tensor:
         """``[E, 3]`` normalized wall forces ``sigma (gamma n + delta_t u_t + delta_n u_n) / std`` of the liquid-object
         edges from their decoded ``coef = (gamma, delta_t, delta_n)`` ``[E, 3]`` (see ``wall_force``); with
         ``bounded_drag`` ``(sigma gamma n + k_t u_t + k_n u_n) / std``, ``k = sigmoid(delta - DRAG_OFFSET)`` on the raw
         ``u``. ``"coulomb"``: ``coef`` ``[E, 6]`` adds a vector ``t`` whose part along the surface, ``sigma t_t``,
-        joins the tangential drag, and the two together are shortened to at most ``mu max(sigma gamma, 0)``."""
+        joins the tangential drag, and the two together are shortened to at most ``mu max(sigma gamma, 0)``.
+        ``parts``: filled with the edges' ``push``, ``drag`` and ``hold`` ``[E, 3]`` in m / frame^2 (a Coulomb wall's
+        shortening is shared by its drag and hold in proportion)."""
         raw = g.edges["ol"][2]  # [c - p, c - com, |c - p|, |c - com|, coming relative displacement, signed distance]
         out_of_solid = torch.where(raw[:, 11:12] < 0, 1.0, -1.0).to(raw.dtype)  # inside: the way out is towards c
         n = out_of_solid * raw[:, :3] / raw[:, 6:7].clamp_min(1e-12)  # unit, from the wall into the liquid
@@ -314,12 +338,17 @@ class FullModel(nn.Module):
         if self.barrier is not None:
             push = push + torch.nn.functional.softplus(self.barrier) * torch.clamp(-raw[:, 11:12], min=0.0)
         tangential = drag_t
+        hold = torch.zeros_like(drag_t)
         if self.wall_force == "coulomb":
             t = coef[:, 3:6]
-            tangential = tangential + sigma * (t - (t * n).sum(-1, keepdim=True) * n)
+            hold = sigma * (t - (t * n).sum(-1, keepdim=True) * n)
+            tangential = tangential + hold
             limit = torch.nn.functional.softplus(self.mu) * push.clamp_min(0.0)
             length = torch.linalg.norm(tangential, dim=-1, keepdim=True)
-            tangential = tangential * torch.clamp(limit / length.clamp_min(1e-20), max=1.0)
+            scale = torch.clamp(limit / length.clamp_min(1e-20), max=1.0)
+            tangential, drag_t, hold = tangential * scale, drag_t * scale, hold * scale
+        if parts is not None:
+            parts.update(push=push * n, drag=drag_n + drag_t, hold=hold)
         return (push * n + drag_n + tangential) / self.target.std
 
     def _pair_forces(self, g: Graph, v: torch.Tensor, x_ll: torch.Tensor, idx: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:

@@ -514,3 +514,27 @@ def test_acceleration_skip_needs_lags():
         build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12, pairwise=True,
                     acceleration_skip=5)
     assert build_model("full", latent=8, steps=1, layers=1, liquid_dim=12, ll_dim=7, ol_dim=12).acc_skip is None
+
+
+@pytest.mark.parametrize("kw", [{}, {"wall_force": "normal", "bounded_drag": True, "acceleration_skip": 4},
+                                {"wall_force": "coulomb", "wall_barrier": True, "acceleration_skip": 4},
+                                {"linear_skip": True}])
+def test_the_parts_sum_to_the_output_and_leave_it_alone(rng, kw):
+    """``forward(g, parts)``: the terms' shares (m / frame^2) add up to ``std * output``, the walls' push, drag and
+    hold add up to the walls' share, and asking for them changes no output."""
+    (x, poses, meshes), slab = _slab_scene(rng, 0.3)
+    g = _graph(x, poses, meshes)
+    m = _model(True, **kw)
+    parts = {}
+    out = m(g, parts).detach()
+    torch.testing.assert_close(out, m(g).detach(), rtol=0, atol=0)
+    total = sum(p for k, p in parts.items() if k not in ("push", "drag", "hold"))
+    torch.testing.assert_close(total.detach(), out * m.target.std, atol=1e-12, rtol=1e-9)
+    if "push" in parts:
+        torch.testing.assert_close((parts["push"] + parts["drag"] + parts["hold"]).detach(), parts["walls"].detach(),
+                                   atol=1e-12, rtol=1e-9)
+        assert parts["push"].abs().max() > 0
+    assert ("skip" in parts) == ("acceleration_skip" in kw) and ("linear" in parts) == ("linear_skip" in kw)
+    plain = _model(False)
+    parts = {}
+    torch.testing.assert_close((plain(g, parts) * plain.target.std).detach(), parts["decoder"].detach())
