@@ -36,7 +36,9 @@ def test_shipped_training_configs_parse():
     from fluidmanip.training.train_config import TrainConfig
 
     root = Path(__file__).resolve().parents[1] / "configs"
-    for path in sorted(root.glob("*.yaml")):
+    paths = sorted(root.glob("*.yaml")) + sorted((root / "recipe").glob("*.yaml"))  # the recipe's ablation rows too
+    assert len(paths) > 20
+    for path in paths:
         cfg = load_yaml(TrainConfig, path)
         assert cfg.train and cfg.steps > 0, path
 

@@ -1,6 +1,6 @@
 # Recipe ablation, row "lag-offset": the "floor-safe-onestep" row trained on windows whose acceleration history
 # carries one offset of 0.3 g (std, per axis) that the target does not follow (lag_offset). floor-safe-onestep keeps
-# a standing jug's liquid but holds it in the jug turned over: its lags carry the last support on where nothing
+# a standing jug's liquid but holds it in the turned jug: its lags carry the last support on where nothing
 # holds the liquid any more.
 #   fluidmanip train --config configs/recipe/lag-offset.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]

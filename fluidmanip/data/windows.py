@@ -106,7 +106,7 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     ``lag_offset_std`` (m / frame^2): one acceleration offset ``b`` ~ N(0, lag_offset_std^2) per axis for the whole
     window, added to every acceleration of the input history while the last position and velocity stay (frame
     t-j moves by ``j (j - 1) / 2 b``) and the target is unchanged. A learned liquid that keeps holding itself up
-    by its last accelerations where nothing holds it (in a jug turned over) looks like this; the model learns
+    by its last accelerations where nothing holds it (in a turned jug) looks like this; the model learns
     that a support its walls and neighbours do not explain is not to be kept.
     """
     x = w.positions[:-1]
