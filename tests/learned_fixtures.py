@@ -81,3 +81,26 @@ def swap_two_moments(path) -> None:
     i, j = next((i, j) for i in shapes for j in shapes if shapes[i] != shapes[j])
     state[i], state[j] = state[j], state[i]
     torch.save(ck, path)
+
+
+def truth_oracle(truth, start, gravity):
+    """A network that returns the ground truth's normalized acceleration minus ``gravity``, one frame per call
+    (consecutive frames from ``start``): a learned simulator built on it reproduces ``truth``."""
+    import torch
+
+    from fluidmanip.integrator import acceleration
+    from fluidmanip.models.mlp import Normalizer
+
+    class _Oracle(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.truth, self.t, self.g = torch.as_tensor(truth, dtype=torch.float64), start, torch.as_tensor(gravity)
+            self.target = Normalizer(3)
+            self.target.set(torch.tensor([1e-5, -2e-5, 3e-3]), torch.tensor([2e-4, 3e-4, 5e-4]))
+
+        def forward(self, g):
+            a = acceleration(self.truth[self.t + 1], self.truth[self.t], self.truth[self.t - 1]) - self.g
+            self.t += 1
+            return self.target(a.float())
+
+    return _Oracle()

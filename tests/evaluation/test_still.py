@@ -11,9 +11,8 @@ import torch
 
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.experiments.still import container_stats, neighbour_count, still_rollout
-from fluidmanip.integrator import acceleration
-from fluidmanip.models.mlp import Normalizer
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
+from learned_fixtures import truth_oracle
 
 BOX = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.1]])  # body-frame vertices spanning the box
 
@@ -33,28 +32,13 @@ def test_neighbour_counts_of_a_line_and_the_box_splits_inside_from_out():
     assert moved["outside"] == pytest.approx(s["outside"]) and moved["height"] == pytest.approx(s["height"])
 
 
-class _Oracle(torch.nn.Module):
-    """The truth's normalized acceleration minus gravity, one frame per call from ``start``."""
-
-    def __init__(self, truth, start, gravity):
-        super().__init__()
-        self.truth, self.t, self.g = torch.as_tensor(truth, dtype=torch.float64), start, torch.as_tensor(gravity)
-        self.target = Normalizer(3)
-        self.target.set(torch.tensor([1e-5, -2e-5, 3e-3]), torch.tensor([2e-4, 3e-4, 5e-4]))
-
-    def forward(self, g):
-        a = acceleration(self.truth[self.t + 1], self.truth[self.t], self.truth[self.t - 1]) - self.g
-        self.t += 1
-        return self.target(a.float())
-
-
 def test_an_oracle_rollout_scores_the_truth(tiny_dataset):
     from fluidmanip.graph.build import HISTORY
 
     with EpisodeFile(tiny_dataset) as ef:
         ep = ef.load(0)
         gravity = tuple(float(c) for c in np.asarray(ef.meta["gravity"]) * ef.meta["dt"] ** 2)
-    sim = LearnedSimulator(_Oracle(ep.positions, HISTORY, gravity), GraphSettings(0.009, 0.004, gravity=gravity))
+    sim = LearnedSimulator(truth_oracle(ep.positions, HISTORY, gravity), GraphSettings(0.009, 0.004, gravity=gravity))
     sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
                    [o.plane for o in ep.objects])
     kin = [k for k, o in enumerate(ep.objects) if o.kinematic][0]

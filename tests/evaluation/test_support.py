@@ -11,9 +11,8 @@ import torch
 
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.experiments.support import GROUPS, support_gains, support_split
-from fluidmanip.integrator import acceleration
-from fluidmanip.models.mlp import Normalizer
 from fluidmanip.simulator import GraphSettings, LearnedSimulator
+from learned_fixtures import truth_oracle
 
 G = np.array([0.0, 0.0, -0.0027])
 
@@ -52,27 +51,11 @@ def test_true_free_fall_and_half_support_give_gains_1_0_and_one_half(rng):
         support_gains(x, x, groups, G, [0, 3])
 
 
-class _Oracle(torch.nn.Module):
-    """The ground truth's normalized accelerations minus gravity, one frame per call (consecutive frames from
-    ``start``)."""
-
-    def __init__(self, truth, start, gravity):
-        super().__init__()
-        self.truth, self.t, self.g = torch.as_tensor(truth, dtype=torch.float64), start, torch.as_tensor(gravity)
-        self.target = Normalizer(3)
-        self.target.set(torch.tensor([1e-5, -2e-5, 3e-3]), torch.tensor([2e-4, 3e-4, 5e-4]))
-
-    def forward(self, g):
-        a = acceleration(self.truth[self.t + 1], self.truth[self.t], self.truth[self.t - 1]) - self.g
-        self.t += 1
-        return self.target(a.float())
-
-
 def test_the_split_groups_every_particle_once_and_an_oracle_scores_1(tiny_dataset):
     with EpisodeFile(tiny_dataset) as ef:
         ep = ef.load(0)
         gravity = tuple(float(c) for c in np.asarray(ef.meta["gravity"]) * ef.meta["dt"] ** 2)
-    sim = LearnedSimulator(_Oracle(ep.positions, 6, gravity), GraphSettings(0.009, 0.004, gravity=gravity))  # a thin band: some interior
+    sim = LearnedSimulator(truth_oracle(ep.positions, 6, gravity), GraphSettings(0.009, 0.004, gravity=gravity))  # a thin band: some interior
     sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects],
                    [o.plane for o in ep.objects])
     kin = [k for k, o in enumerate(ep.objects) if o.kinematic][0]
