@@ -156,6 +156,8 @@ def build_graph(
     acceleration_lags: int | None = None,
     head_radius: float | None = None,
     head_norm: float = 1.0,
+    support_memory: bool = False,
+    memory_clip: float = 0.0,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -198,6 +200,10 @@ def build_graph(
             :func:`liquid_head`), with columns of this radius (m) and ``head_norm`` the column weight of one
             lattice layer. The hydrostatic pressure a particle must bear grows with it, and no neighbourhood of a
             few spacings shows it: the ground truth's resting liquid is not measurably denser at the bottom.
+        support_memory: with ``invariant`` and ``gravity``, six liquid features after the accelerations: the newest
+            ``a - g`` split into pushes along the pairs and the walls' normals of frame t-1, the walls' applied along
+            their normals at t (:func:`fluidmanip.graph.memory.support_memory`; pairs' part, then walls'), m / frame^2.
+        memory_clip: the longest ``a - g`` the support memory reads (m / frame^2; 0: no limit).
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -237,7 +243,7 @@ def build_graph(
     else:
         obj_feat = torch.zeros((0, 6 * h + 2), dtype=dtype, device=device)
 
-    ol_recv, ol_send, ol_feat = [], [], []
+    ol_recv, ol_send, ol_feat, ol_inside = [], [], [], []
     r_query = r_object + (float(reach.max()) if reach is not None and reach.numel() else 0.0)
     # Invariant features meet the particles (frame t) with the objects at t, so a uniform motion of
     # everything changes no distance; the objects' coming step is in the surface velocity.
@@ -277,6 +283,7 @@ def build_graph(
             ol_recv.append(hit)
             ol_send.append(torch.full_like(hit, k))
             ol_feat.append(edge_features(k, hit, x[hit], c, inside))
+            ol_inside.append(inside)
         if planes is not None and bool(planes[k]):
             # The floor's top face: the plane through its highest body-frame vertex, normal body +z.
             up = torch.zeros(3, dtype=dtype, device=device)
@@ -291,11 +298,25 @@ def build_graph(
                 ol_recv.append(deep)
                 ol_send.append(torch.full_like(deep, k))
                 ol_feat.append(edge_features(k, deep, c - depth * normal, c, torch.ones_like(deep, dtype=torch.bool)))
+                ol_inside.append(torch.ones_like(deep, dtype=torch.bool))
     f_ol = 8 + (3 if surface_velocity else 0) + (1 if signed_walls else 0)
     if ol_recv:
         ol = (torch.cat(ol_recv), torch.cat(ol_send), torch.cat(ol_feat))
     else:
         ol = (torch.zeros(0, dtype=torch.int64, device=device),) * 2 + (torch.zeros((0, f_ol), dtype=dtype, device=device),)
+    if support_memory:
+        if not invariant or gravity is None or h < 2:
+            raise ValueError("support_memory splits the newest a - g of the invariant features; set invariant and gravity")
+        from fluidmanip.graph.memory import support_memory as memory
+
+        inside = torch.cat(ol_inside) if ol_inside else torch.zeros(0, dtype=torch.bool, device=device)
+        offset = ol[2][:, :3]  # c - p
+        n_now = torch.where(inside[:, None], 1.0, -1.0).to(dtype) * offset / ol[2][:, 6:7].clamp_min(1e-12)
+        q_now, q_prev = poses[-2, ol[1], 3:], poses[-3, ol[1], 3:]  # the objects at t and t-1
+        n_prev = torch_pose.quat_rotate(q_prev, torch_pose.quat_rotate(torch_pose.quat_conj(q_now), n_now))
+        mem = memory(positions[-2], acc[-1], recv, send, n_now, n_prev, ol[0], memory_clip)
+        k = 3 * (h - 1 if acceleration_lags is None else acceleration_lags)  # after the accelerations
+        liquid = torch.cat([liquid[:, :k], mem, liquid[:, k:]], -1)
 
     empty_idx = torch.zeros(0, dtype=torch.int64, device=device)
     if mesh_nodes and q:

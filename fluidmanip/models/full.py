@@ -111,6 +111,12 @@ class FullModel(nn.Module):
             starting at 1: out in about a frame, as the ground truth's collision step puts it back on the surface).
             The data never show a particle inside a wall, so a decoder has nothing to learn that push from; a
             still jug's bottom layer, pressed in by its neighbours, went on through (round 9).
+        support_memory: the first of six liquid feature columns holding the support memory (``graph.memory``: a
+            particle's last ``a - g`` split into pushes along its pairs, which cancel over the liquid, and along the
+            walls' normals, turned with the walls; raw m / frame^2), added back as ``w_p pairs + w_w walls`` with
+            two learned scalars starting at ``support_memory_init`` (None: off). It carries a resting liquid's
+            support as ``acceleration_skip`` does, but as forces that only a wall can make add up to a weight: a
+            jug that turns away from its liquid takes its push with it.
         bounded_drag: with ``wall_force`` ``"normal"`` or ``"coulomb"``, the drag coefficients pass through a sigmoid and act on the
             raw relative displacement: ``k_t u_t + k_n u_n`` with ``k_t, k_n`` in (0, 1) (``sigmoid(delta - DRAG_OFFSET)``). A passive wall then
             takes away at most the particle's whole motion relative to it, never reverses it; a drag above 1
@@ -125,8 +131,12 @@ class FullModel(nn.Module):
                  acceleration_skip: int = 0, acceleration_skip_init: float = 0.0,
                  acceleration_skip_clip: float = 0.0, bounded_drag: bool = False,
                  acceleration_skip_gate: bool = False, acceleration_skip_smooth: bool = False,
-                 wall_barrier: bool = False):
+                 wall_barrier: bool = False, support_memory: int | None = None, support_memory_init: float = 1.0):
         super().__init__()
+        if support_memory is not None and not 0 <= support_memory <= liquid_dim - 6:
+            raise ValueError(f"support_memory is the first of six liquid feature columns, in 0 .. {liquid_dim - 6}, "
+                             f"got {support_memory}")
+        self.memory_at = support_memory
         if wall_barrier and wall_force not in ("normal", "coulomb"):
             raise ValueError("wall_barrier pushes along the normal of normal walls; set wall_force 'normal' or 'coulomb'")
         if acceleration_skip_smooth and not acceleration_skip:
@@ -221,6 +231,9 @@ class FullModel(nn.Module):
         if acceleration_skip:
             self.acc_skip = nn.Parameter(torch.full((acceleration_skip,), acceleration_skip_init / acceleration_skip))
         self.skip_gate = MLP(latent, 1, latent, layers, norm=False) if acceleration_skip_gate else None
+        self.memory = None
+        if support_memory is not None:
+            self.memory = nn.Parameter(torch.full((2,), float(support_memory_init)))  # the pairs' and the walls' weights
 
     def normalizer_inputs(self, g: Graph) -> dict[str, torch.Tensor]:
         """The raw feature matrix behind each input normalizer."""
@@ -231,7 +244,7 @@ class FullModel(nn.Module):
 
         ``parts``: a dict to fill with each term's share of the output as ``[N, 3]`` accelerations in m / frame^2
         (the output's own units, before the target's mean is added back): ``pairs``, ``walls`` (with normal or
-        Coulomb walls split into ``push``, ``drag`` and ``hold``), ``skip`` (the acceleration lags), ``linear``
+        Coulomb walls split into ``push``, ``drag`` and ``hold``), ``skip`` (the acceleration lags), ``memory`` (``support_memory``), ``linear``
         (``linear_skip``) and ``mean`` (the constant shift); without pairwise decoding, ``decoder``. They sum to
         ``std * output``. The output is the same whether it is given or not."""
         x_nodes = {k: self.in_norm[k](g.nodes[k]) for k in self.node_sets}
@@ -300,6 +313,12 @@ class FullModel(nn.Module):
             out = out + kept / self.target.std
             if parts is not None:
                 parts["skip"] = kept
+        if self.memory is not None:
+            mem = g.nodes["liquid"][:, self.memory_at:self.memory_at + 6]  # [N, 6] raw m / frame^2: pairs', walls'
+            kept = self.memory[0] * mem[:, :3] + self.memory[1] * mem[:, 3:]
+            out = out + kept / self.target.std
+            if parts is not None:
+                parts["memory"] = kept
         if self.skip is not None:
             linear = torch.zeros_like(out)
             if "liquid" in self.skip:

@@ -72,7 +72,13 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          signed_walls=cfg.signed_walls, floor_catch=cfg.floor_catch,
                          acceleration_lags=cfg.acceleration_lags,
                          head_radius=HEAD_RADIUS * spacing if cfg.head_feature else None,
-                         head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0, **graph)
+                         head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0,
+                         support_memory=cfg.support_memory,
+                         memory_clip=cfg.support_memory_clip * _norm(gravity_frame) if cfg.support_memory else 0.0, **graph)
+
+
+def _norm(v) -> float:
+    return float(np.linalg.norm(np.asarray(v, dtype=np.float64)))
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -84,6 +90,10 @@ def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
     if settings.invariant:
         lags = HISTORY - 1 if settings.acceleration_lags is None else settings.acceleration_lags
         args.update(liquid_dim=3 * lags, ll_dim=7)
+    if settings.support_memory:
+        args["support_memory"] = args["liquid_dim"]  # the six memory columns follow the accelerations
+        args["liquid_dim"] += 6
+        args["support_memory_init"] = cfg.support_memory_init
     if settings.density_rest is not None:
         args["liquid_dim"] = args.get("liquid_dim", 3 * HISTORY) + 1
     if settings.head_radius is not None:

@@ -40,6 +40,9 @@ class TrainConfig:
     acceleration_skip_clip: float = 0.0  # acceleration_skip: the longest lag the skip reads, in g (longer lags keep their direction; 0: no limit), so a landing's kick is not carried on
     acceleration_skip_gate: bool = False  # acceleration_skip: each particle's skip scaled by a gate in (0, 1) from its latent, so liquid leaving a wall can drop its last support at once
     acceleration_skip_smooth: bool = False  # acceleration_skip: the skip reads each lag averaged over the particle and its liquid neighbours, so one frame's particle-scale error is not carried on
+    support_memory: bool = False  # full / ablated with invariant_features: a particle's last a - g split into the smallest pushes along its pairs (equal and opposite) and the walls' normals, the walls' part turned with the walls, added back: liquid at rest keeps its support, and only walls hold its weight
+    support_memory_init: float = 1.0  # support_memory: the pairs' and walls' weights at initialization (1: the memory starts whole)
+    support_memory_clip: float = 1.5  # support_memory: the longest last a - g it reads, in g (0: no limit), so a landing's kick is not carried on
     wall_barrier: bool = False  # wall_force normal / coulomb: a particle inside a wall's solid is pushed out by a learned stiffness (starting at 1 / frame^2) times its depth
     bounded_drag: bool = False  # wall_force "normal": drag coefficients in (0, 1) on the raw relative motion, so a wall can stop a particle's motion relative to it but never reverse it
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
@@ -111,6 +114,8 @@ class TrainConfig:
              "acceleration_skip_gate gates acceleration_skip; set acceleration_skip: true")
         need(not self.acceleration_skip_smooth or self.acceleration_skip,
              "acceleration_skip_smooth smooths the lags of acceleration_skip; set acceleration_skip: true")
+        need(not self.support_memory or (self.invariant_features and self.gravity_given),
+             "support_memory splits the last a - g of the invariant features; set invariant_features: true and gravity_given: true")
         need(not self.wall_barrier or self.wall_force in ("normal", "coulomb"),
              "wall_barrier pushes along the normal of normal walls; set wall_force: normal or coulomb")
         need(not self.lag_offset or self.gravity_given, "lag_offset is given in units of gravity; set gravity_given: true")
@@ -128,7 +133,7 @@ class TrainConfig:
         need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
         for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
             number(name, 0.0)
-        for name in ("noise", "drift", "acceleration_skip_clip", "lag_offset"):
+        for name in ("noise", "drift", "acceleration_skip_clip", "lag_offset", "support_memory_clip"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
         number("compression", 0.0, strict=False, high=0.5)

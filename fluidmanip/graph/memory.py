@@ -1,0 +1,106 @@
+"""Support memory: a particle's last acceleration split into pair and wall pushes, carried on by the geometry.
+
+A per-particle memory of the last acceleration (``acceleration_skip``) is an external force on each particle: it
+holds a jug's liquid up after the jug has turned away beneath it, because nothing ties it to what pushed. Here the
+last ``a - g`` of every particle is explained instead as pushes along the liquid's own pairs (equal and opposite,
+so they cancel over the liquid) and along the walls' normals, the smallest such pushes in the least-squares
+sense; the walls' pushes are then applied along the walls' normals of the present frame. The pairs' pushes cancel
+over the liquid, so only walls hold its weight, and a turned wall's push turns with it: the memory of a jug that
+tilts pushes along its tilted bottom, and liquid that has left every wall keeps no weight-bearing memory.
+
+Shapes: ``N`` particles, ``E`` directed liquid-liquid edges (both directions of every pair present, as
+:func:`fluidmanip.graph.neighbors.radius_pairs` gives them), ``W`` liquid-object edges.
+"""
+
+from __future__ import annotations
+
+import torch
+
+RIDGE = 0.005
+"""Tikhonov weight of the decomposition, against the normal matrix's diagonal (about a third of a particle's number
+of neighbours): at 0.005 a resting liquid's last accelerations are explained to 0.2 % (at 0.05, to 10 %) with pair pushes of
+0.6 g RMS, 3 g at most."""
+ITERATIONS = 60
+"""Conjugate-gradient iterations of the decomposition."""
+
+
+def _apply(y: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
+           wall_dir: torch.Tensor, wall_recv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``A^T y``: each directed edge's push ``d_rs . (y_r - y_s)`` ``[E]`` and each wall's ``n . y_r`` ``[W]``."""
+    return (pair_dir * (y[recv] - y[send])).sum(-1), (wall_dir * y[wall_recv]).sum(-1)
+
+
+def _pair_forces(pair: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send: torch.Tensor, n: int) -> torch.Tensor:
+    """``[N, 3]``: a directed edge pushes its receiver along ``d_rs`` and its sender along ``-d_rs``."""
+    f = pair[:, None] * pair_dir
+    return f.new_zeros((n, 3)).index_add(0, recv, f).index_add(0, send, -f)
+
+
+def _wall_forces(wall: torch.Tensor, wall_dir: torch.Tensor, wall_recv: torch.Tensor, n: int) -> torch.Tensor:
+    """``[N, 3]``: each wall edge pushes its particle along its normal."""
+    return wall_dir.new_zeros((n, 3)).index_add(0, wall_recv, wall[:, None] * wall_dir)
+
+
+def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
+              wall_dir: torch.Tensor, wall_recv: torch.Tensor, ridge: float | None = None,
+              iterations: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The smallest pair and wall pushes that explain ``b`` ``[N, 3]`` (accelerations, any units).
+
+    Minimizes ``|A x - b|^2 + ridge |x|^2`` over the pushes ``x`` (one scalar per directed edge along its unit
+    direction ``pair_dir`` ``[E, 3]``, acting on both its ends with opposite signs; one per wall edge along
+    ``wall_dir`` ``[W, 3]`` on particle ``wall_recv``) by conjugate gradients on the dual ``(A A^T + ridge) y = b``,
+    ``x = A^T y`` (``ridge``, ``iterations``: None for :data:`RIDGE`, :data:`ITERATIONS`). Returns the pushes
+    ``([E], [W])``, differentiable in every input."""
+    ridge = RIDGE if ridge is None else ridge
+    iterations = ITERATIONS if iterations is None else iterations
+    n = b.shape[0]
+
+    def normal(y: torch.Tensor) -> torch.Tensor:
+        pair, wall = _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
+        return _pair_forces(pair, pair_dir, recv, send, n) + _wall_forces(wall, wall_dir, wall_recv, n) + ridge * y
+
+    y = torch.zeros_like(b)
+    r = b
+    p = r
+    rr = (r * r).sum()
+    scale = rr.detach()
+    for _ in range(iterations):
+        if float(rr.detach()) <= 1e-14 * float(scale):  # converged (or b = 0, as in free fall)
+            break
+        ap = normal(p)
+        alpha = rr / (p * ap).sum()
+        y = y + alpha * p
+        r = r - alpha * ap
+        rr_new = (r * r).sum()
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
+
+
+def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
+                   wall_now: torch.Tensor, wall_prev: torch.Tensor, wall_recv: torch.Tensor, clip: float = 0.0,
+                   ridge: float | None = None, iterations: int | None = None) -> torch.Tensor:
+    """``[N, 6]``: the last ``a - g`` ``lag`` ``[N, 3]`` (m / frame^2) explained as pushes along the pairs ``recv ->
+    send`` and the walls of the previous frame: the pairs' part (along the pairs' directions at t-1), then the
+    walls' part along the walls' normals at t.
+
+    The pairs' part is kept as it was found: neighbours in a flowing liquid turn by 15-30 degrees a frame, and
+    pushes that nearly cancel, applied along turned directions, no longer do. It sums to zero over the liquid
+    whatever the directions, so the liquid's weight is carried by the walls' part, which turns with the walls.
+
+    Args:
+        x_prev: ``[N, 3]`` positions at frame t-1 (world, m).
+        lag: ``[N, 3]`` the acceleration that took the liquid from t-1 to t, minus gravity (m / frame^2).
+        wall_now, wall_prev: ``[W, 3]`` unit normals (from the wall into the liquid) of the liquid-object edges at
+            t and the same surface's normal at t-1 (the edge's normal turned back by its object's last rotation).
+        wall_recv: ``[W]`` the edges' particles.
+        clip: the longest ``lag`` read (m / frame^2, longer ones keep their direction; 0: no limit), so a
+            landing's kick of several g is not carried on.
+    """
+    if clip:
+        lag = lag * (clip / torch.linalg.norm(lag, dim=-1, keepdim=True).clamp_min(clip))
+    d = x_prev[send] - x_prev[recv]
+    d = d / torch.linalg.norm(d, dim=-1, keepdim=True).clamp_min(1e-12)
+    pair, wall = decompose(lag, d, recv, send, wall_prev, wall_recv, ridge, iterations)
+    n = lag.shape[0]
+    return torch.cat([_pair_forces(pair, d, recv, send, n), _wall_forces(wall, wall_now, wall_recv, n)], -1)
