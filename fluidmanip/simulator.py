@@ -44,6 +44,7 @@ class GraphSettings:
     head_norm: float = 1.0  # the column weight of one lattice layer (head in layers)
     support_memory: bool = False  # invariant, with gravity: the last a - g split into pair and wall pushes, walls turned with the walls (graph.memory)
     memory_clip: float = 0.0  # support_memory: the longest last a - g it reads (m / frame^2; 0: no limit)
+    memory_lags: int = 1  # support_memory: the mean of the newest this many a - g is split
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -54,7 +55,8 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
     return build_graph(positions, poses, meshes, settings.r_liquid, settings.r_object, settings.mesh_nodes,
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
                        settings.density_rest, settings.signed_walls, settings.floor_catch, settings.acceleration_lags,
-                       settings.head_radius, settings.head_norm, settings.support_memory, settings.memory_clip)
+                       settings.head_radius, settings.head_norm, settings.support_memory, settings.memory_clip,
+                       settings.memory_lags)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

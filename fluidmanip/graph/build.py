@@ -158,6 +158,7 @@ def build_graph(
     head_norm: float = 1.0,
     support_memory: bool = False,
     memory_clip: float = 0.0,
+    memory_lags: int = 1,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -204,6 +205,7 @@ def build_graph(
             ``a - g`` split into pushes along the pairs and the walls' normals of frame t-1, the walls' applied along
             their normals at t (:func:`fluidmanip.graph.memory.support_memory`; pairs' part, then walls'), m / frame^2.
         memory_clip: the longest ``a - g`` the support memory reads (m / frame^2; 0: no limit).
+        memory_lags: the support memory reads the mean of the newest this many ``a - g`` (1 .. H - 1).
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -307,6 +309,8 @@ def build_graph(
     if support_memory:
         if not invariant or gravity is None or h < 2:
             raise ValueError("support_memory splits the newest a - g of the invariant features; set invariant and gravity")
+        if not 1 <= memory_lags <= h - 1:
+            raise ValueError(f"memory_lags must lie in 1 .. {h - 1} (the accelerations of the history), got {memory_lags}")
         from fluidmanip.graph.memory import support_memory as memory
 
         inside = torch.cat(ol_inside) if ol_inside else torch.zeros(0, dtype=torch.bool, device=device)
@@ -314,7 +318,7 @@ def build_graph(
         n_now = torch.where(inside[:, None], 1.0, -1.0).to(dtype) * offset / ol[2][:, 6:7].clamp_min(1e-12)
         q_now, q_prev = poses[-2, ol[1], 3:], poses[-3, ol[1], 3:]  # the objects at t and t-1
         n_prev = torch_pose.quat_rotate(q_prev, torch_pose.quat_rotate(torch_pose.quat_conj(q_now), n_now))
-        mem = memory(positions[-2], acc[-1], recv, send, n_now, n_prev, ol[0], memory_clip)
+        mem = memory(positions[-2], acc[-memory_lags:], recv, send, n_now, n_prev, ol[0], memory_clip)
         k = 3 * (h - 1 if acceleration_lags is None else acceleration_lags)  # after the accelerations
         liquid = torch.cat([liquid[:, :k], mem, liquid[:, k:]], -1)
 

@@ -90,7 +90,8 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
 
     Args:
         x_prev: ``[N, 3]`` positions at frame t-1 (world, m).
-        lag: ``[N, 3]`` the acceleration that took the liquid from t-1 to t, minus gravity (m / frame^2).
+        lag: ``[N, 3]`` the acceleration that took the liquid from t-1 to t, minus gravity (m / frame^2), or
+            ``[K, N, 3]`` the newest K of them, read as their mean (each clipped first).
         wall_now, wall_prev: ``[W, 3]`` unit normals (from the wall into the liquid) of the liquid-object edges at
             t and the same surface's normal at t-1 (the edge's normal turned back by its object's last rotation).
         wall_recv: ``[W]`` the edges' particles.
@@ -99,6 +100,11 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
     """
     if clip:
         lag = lag * (clip / torch.linalg.norm(lag, dim=-1, keepdim=True).clamp_min(clip))
+    if lag.ndim == 3:
+        # A memory of one frame, kept whole, carries each frame's error on undamped: a network that corrects
+        # positions through it rings and the still jug's liquid went through its bottom (round 10). The mean of a
+        # few frames damps that, as the acceleration lags' weights (about 0.2 each) do.
+        lag = lag.mean(0)
     d = x_prev[send] - x_prev[recv]
     d = d / torch.linalg.norm(d, dim=-1, keepdim=True).clamp_min(1e-12)
     pair, wall = decompose(lag, d, recv, send, wall_prev, wall_recv, ridge, iterations)

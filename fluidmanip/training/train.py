@@ -73,7 +73,7 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          acceleration_lags=cfg.acceleration_lags,
                          head_radius=HEAD_RADIUS * spacing if cfg.head_feature else None,
                          head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0,
-                         support_memory=cfg.support_memory,
+                         support_memory=cfg.support_memory, memory_lags=cfg.support_memory_lags,
                          memory_clip=cfg.support_memory_clip * _norm(gravity_frame) if cfg.support_memory else 0.0, **graph)
 
 

@@ -538,3 +538,37 @@ def test_the_parts_sum_to_the_output_and_leave_it_alone(rng, kw):
     plain = _model(False)
     parts = {}
     torch.testing.assert_close((plain(g, parts) * plain.target.std).detach(), parts["decoder"].detach())
+
+
+def test_support_memory_adds_the_weighted_pushes_and_leaves_free_fall_alone(rng):
+    """``support_memory``: the output gains ``(w_p pairs + w_w walls) / std`` read raw off the six memory columns; a
+    falling block and a lone drop still fall at exactly g, and a drop kicked once keeps nothing of it (no wall, no
+    memory)."""
+    (x, poses, meshes), _ = _slab_scene(rng, 0.3)
+    g = build_graph(x, poses, meshes, 1.8 * S, 2.4 * S, invariant=True, surface_velocity=True,
+                    gravity=torch.tensor(G, dtype=torch.float64), signed_walls=True, support_memory=True)
+    assert g.nodes["liquid"].shape[1] == 18
+    fresh = build_model("full", latent=8, steps=1, layers=1, liquid_dim=18, ll_dim=7, ol_dim=12, pairwise=True,
+                        support_memory=12, support_memory_init=0.5)
+    torch.testing.assert_close(fresh.memory.detach(), torch.tensor([0.5, 0.5]))
+    base = _model(True, liquid_dim=18)
+    m = _model(True, liquid_dim=18, support_memory=12)
+    m.load_state_dict({k: v for k, v in base.state_dict().items()}, strict=False)
+    with torch.no_grad():
+        m.memory.copy_(torch.tensor([0.7, -0.4], dtype=torch.float64))
+    mem = g.nodes["liquid"][:, 12:18]
+    assert float(mem[:, :3].abs().max()) > 0 and float(mem[:, 3:].abs().max()) > 0  # pairs and walls carry some
+    want = base(g).detach() + (0.7 * mem[:, :3] - 0.4 * mem[:, 3:]) / m.target.std
+    torch.testing.assert_close(m(g).detach(), want, atol=1e-9, rtol=1e-9)
+    parts = {}
+    out = m(g, parts).detach()
+    torch.testing.assert_close(sum(parts.values()).detach(), out * m.target.std, atol=1e-12, rtol=1e-9)
+    torch.testing.assert_close(parts["memory"].detach(), 0.7 * mem[:, :3] - 0.4 * mem[:, 3:])
+    settings = GraphSettings(r_liquid=1.8 * S, r_object=2.4 * S, invariant=True, surface_velocity=True, gravity=G,
+                             signed_walls=True, support_memory=True, memory_clip=1.5 * 9.81 / 3600)
+    sim = LearnedSimulator(m, settings)
+    assert abs(free_fall(sim, S)["acceleration_over_g"] - 1.0) < 1e-6
+    drop = lone_drop(sim, S)
+    assert abs(drop["excess_over_g"]) < 1e-5 and abs(drop["memory"]) < 1e-5
+    with pytest.raises(ValueError, match="support_memory is the first of six"):
+        _model(True, liquid_dim=18, support_memory=13)

@@ -189,3 +189,30 @@ def test_pairwise_trains_and_is_checked(tiny_dataset, tmp_path):
     for name in ("pair_decoder", "wall_decoder"):
         grads = [p.grad for p in getattr(sim.model, name).parameters()]
         assert all(g is not None for g in grads) and any(float(g.abs().max()) > 0 for g in grads), name
+
+
+def test_support_memory_trains_rolls_out_and_is_checked(tiny_dataset, tmp_path):
+    from fluidmanip.training.train_config import TrainConfig
+
+    for bad, match in (({"support_memory": True, "gravity_given": True}, "support_memory splits"),
+                       ({"support_memory": True, "invariant_features": True}, "support_memory splits"),
+                       ({"support_memory": True, "invariant_features": True, "gravity_given": True,
+                         "support_memory_clip": -1.0}, "support_memory_clip"),
+                       ({"support_memory": True, "invariant_features": True, "gravity_given": True,
+                         "support_memory_lags": 5}, "support_memory_lags must lie in 1 .. 4")):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(train=("x",), **bad)
+    cfg = small_config(tiny_dataset, tmp_path / "mem", invariant_features=True, gravity_given=True, pairwise=True,
+                       acceleration_lags=0, support_memory=True, support_memory_init=0.8, support_memory_lags=3, steps=2)
+    ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+    assert ck["graph"]["support_memory"] and ck["graph"]["memory_clip"] > 0 and ck["graph"]["memory_lags"] == 3
+    assert ck["model_args"]["support_memory"] == 0 and ck["model_args"]["liquid_dim"] == 6
+    sim, _ = checkpoint.simulator_from_checkpoint(tmp_path / "mem" / "checkpoint.pt")
+    assert sim.model.memory is not None and abs(float(sim.model.memory.detach().mean()) - 0.8) < 0.05
+    from fluidmanip.data.episodes import EpisodeFile
+
+    with EpisodeFile(tiny_dataset) as ef:
+        ep = ef.load(0)
+    sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects], [o.plane for o in ep.objects])
+    pred, _ = rollout(sim, ep.positions, ep.poses, 10)
+    assert np.isfinite(pred).all()
