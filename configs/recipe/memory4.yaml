@@ -1,5 +1,6 @@
-# Recipe ablation, row "memory4": the "memory" row reading the mean of the newest four a - g. The one-frame memory
-# (row "memory"), kept whole, rang: the still jug's liquid went through its bottom by frame 40 at 500 to 1250 steps.
+# Recipe ablation, row "memory4": the "memory" row reading the mean of the newest four a - g. With the one-frame memory
+# (row "memory") the still jug's bottom layer swung about its support with a period of about five frames, growing,
+# and the liquid went through the bottom by frame 40 (500 to 1250 steps).
 #   fluidmanip train --config configs/recipe/memory4.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5

@@ -101,9 +101,9 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
     if clip:
         lag = lag * (clip / torch.linalg.norm(lag, dim=-1, keepdim=True).clamp_min(clip))
     if lag.ndim == 3:
-        # A memory of one frame, kept whole, carries each frame's error on undamped: a network that corrects
-        # positions through it rings and the still jug's liquid went through its bottom (round 10). The mean of a
-        # few frames damps that, as the acceleration lags' weights (about 0.2 each) do.
+        # A memory of one frame, kept whole, integrates the network's corrections: the still jug's bottom layer
+        # swung about its support with a period of about five frames, growing, and the liquid went through the
+        # bottom (round 10 of results/recipe/README.md). The acceleration lags' weights spread over four frames.
         lag = lag.mean(0)
     d = x_prev[send] - x_prev[recv]
     d = d / torch.linalg.norm(d, dim=-1, keepdim=True).clamp_min(1e-12)

@@ -42,7 +42,7 @@ class TrainConfig:
     acceleration_skip_smooth: bool = False  # acceleration_skip: the skip reads each lag averaged over the particle and its liquid neighbours, so one frame's particle-scale error is not carried on
     support_memory: bool = False  # full / ablated with invariant_features: a particle's last a - g split into the smallest pushes along its pairs (equal and opposite) and the walls' normals, the walls' part turned with the walls, added back: liquid at rest keeps its support, and only walls hold its weight
     support_memory_init: float = 1.0  # support_memory: the pairs' and walls' weights at initialization (1: the memory starts whole)
-    support_memory_lags: int = 1  # support_memory: how many of the newest a - g it reads, as their mean (1 .. 4): a one-frame memory kept whole rings
+    support_memory_lags: int = 1  # support_memory: how many of the newest a - g it reads, as their mean (1 .. 4): a one-frame memory kept whole integrates the network's corrections and swings
     support_memory_clip: float = 1.5  # support_memory: the longest last a - g it reads, in g (0: no limit), so a landing's kick is not carried on
     wall_barrier: bool = False  # wall_force normal / coulomb: a particle inside a wall's solid is pushed out by a learned stiffness (starting at 1 / frame^2) times its depth
     bounded_drag: bool = False  # wall_force "normal": drag coefficients in (0, 1) on the raw relative motion, so a wall can stop a particle's motion relative to it but never reverse it
