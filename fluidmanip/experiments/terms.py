@@ -1,10 +1,10 @@
 """Which of a learned step's terms holds a container's liquid: the mean of each term of the network's output over
 the particles inside the container, in the container's frame.
 
-The pairwise network's acceleration is a sum of terms (pair forces, wall push, drag and hold, the acceleration lags,
-a constant; :meth:`fluidmanip.models.full.FullModel.forward` with ``parts``). In a liquid at rest their mean over a
-container's particles must cancel gravity, and which term does it tells what the network has learned: walls that
-bear the weight, or a memory of the last support that bears it wherever the container turns.
+The pairwise network's acceleration is a sum of terms (pair forces, wall push, drag and hold, the acceleration lags or
+the support memory, a constant; :meth:`fluidmanip.models.full.FullModel.forward` with ``parts``). In a liquid at rest
+their mean over a container's particles must cancel gravity, and which term does it tells what the network has
+learned: walls that bear the weight, or a memory of the last support that bears it wherever the container turns.
 """
 
 from __future__ import annotations
