@@ -1,5 +1,5 @@
 # Recipe ablation, row "memory4-barrier": the "memory4-nolags" row warm-started at the end of its schedule, with a
-# barrier pushing a particle out of a wall's solid by its depth: the lifted jug's bottom went up through its liquid.
+# barrier pushing a particle out of a wall's solid by its depth: the lifted, tilting jug's walls let its liquid through.
 #   fluidmanip train --config configs/recipe/memory4-barrier.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5

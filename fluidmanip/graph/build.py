@@ -33,6 +33,7 @@ import torch
 
 from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import BodyMesh, closest_faces
+from fluidmanip.graph.memory import support_memory as support_memory_of
 from fluidmanip.graph.neighbors import radius_pairs, warp_device
 
 HISTORY = 5
@@ -311,14 +312,12 @@ def build_graph(
             raise ValueError("support_memory splits the newest a - g of the invariant features; set invariant and gravity")
         if not 1 <= memory_lags <= h - 1:
             raise ValueError(f"memory_lags must lie in 1 .. {h - 1} (the accelerations of the history), got {memory_lags}")
-        from fluidmanip.graph.memory import support_memory as memory
-
         inside = torch.cat(ol_inside) if ol_inside else torch.zeros(0, dtype=torch.bool, device=device)
         offset = ol[2][:, :3]  # c - p
         n_now = torch.where(inside[:, None], 1.0, -1.0).to(dtype) * offset / ol[2][:, 6:7].clamp_min(1e-12)
         q_now, q_prev = poses[-2, ol[1], 3:], poses[-3, ol[1], 3:]  # the objects at t and t-1
         n_prev = torch_pose.quat_rotate(q_prev, torch_pose.quat_rotate(torch_pose.quat_conj(q_now), n_now))
-        mem = memory(positions[-2], acc[-memory_lags:], recv, send, n_now, n_prev, ol[0], memory_clip)
+        mem = support_memory_of(positions[-2], acc[-memory_lags:], recv, send, n_now, n_prev, ol[0], memory_clip)
         k = 3 * (h - 1 if acceleration_lags is None else acceleration_lags)  # after the accelerations
         liquid = torch.cat([liquid[:, :k], mem, liquid[:, k:]], -1)
 

@@ -19,7 +19,7 @@ import torch
 RIDGE = 0.005
 """Tikhonov weight of the decomposition, against the normal matrix's diagonal (about a third of a particle's number
 of neighbours): at 0.005 a resting liquid's last accelerations are explained to 0.2 % (at 0.05, to 10 %) with pair pushes of
-0.6 g RMS, 3 g at most."""
+0.6 g RMS, 2.7 g at most (frame 30 of Rotation test episode 0)."""
 ITERATIONS = 60
 """Conjugate-gradient iterations of the decomposition."""
 
@@ -59,20 +59,21 @@ def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send:
         pair, wall = _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
         return _pair_forces(pair, pair_dir, recv, send, n) + _wall_forces(wall, wall_dir, wall_recv, n) + ridge * y
 
+    # A fixed number of steps and no convergence test: graph building runs every rollout step and every training
+    # window, and a test would read a scalar back from the device each step. The floors keep b = 0 (free fall) at
+    # exactly zero pushes instead of 0 / 0.
+    tiny = torch.finfo(b.dtype).tiny
     y = torch.zeros_like(b)
     r = b
     p = r
     rr = (r * r).sum()
-    scale = rr.detach()
     for _ in range(iterations):
-        if float(rr.detach()) <= 1e-14 * float(scale):  # converged (or b = 0, as in free fall)
-            break
         ap = normal(p)
-        alpha = rr / (p * ap).sum()
+        alpha = rr / (p * ap).sum().clamp_min(tiny)
         y = y + alpha * p
         r = r - alpha * ap
         rr_new = (r * r).sum()
-        p = r + (rr_new / rr) * p
+        p = r + (rr_new / rr.clamp_min(tiny)) * p
         rr = rr_new
     return _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
 

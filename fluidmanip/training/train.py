@@ -74,11 +74,8 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          head_radius=HEAD_RADIUS * spacing if cfg.head_feature else None,
                          head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0,
                          support_memory=cfg.support_memory, memory_lags=cfg.support_memory_lags,
-                         memory_clip=cfg.support_memory_clip * _norm(gravity_frame) if cfg.support_memory else 0.0, **graph)
-
-
-def _norm(v) -> float:
-    return float(np.linalg.norm(np.asarray(v, dtype=np.float64)))
+                         memory_clip=cfg.support_memory_clip * float(np.linalg.norm(gravity_frame)) if cfg.support_memory else 0.0,
+                         **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
