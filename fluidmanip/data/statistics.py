@@ -32,12 +32,13 @@ class RunningMoments:
 @torch.no_grad()
 def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, samples: int, seed: int = 0,
                     target_shift=None, noise_correction: float = 0.0, drift_std: float = 0.0,
-                    compression: float = 0.0, spacing: float = 0.0, lag_offset_std: float = 0.0) -> dict:
+                    compression: float = 0.0, spacing: float = 0.0, lag_offset_std: float = 0.0,
+                    intrusion: float = 0.0, band: float = 0.0) -> dict:
     """Set ``model.in_norm[*]`` and ``model.target`` from ``samples`` random noisy windows.
 
     ``make_graph(positions, poses, meshes)`` builds a graph the way the model will see it;
-    ``noise_correction``, ``drift_std``, ``compression``, ``spacing`` and ``lag_offset_std`` are :func:`noisy_inputs`'
-    ``correction``, ``drift_std``, ``compression``, ``spacing`` and ``lag_offset_std``; ``target_shift`` ``[3]`` (e.g. the given gravity) is subtracted from the target accelerations.
+    ``noise_correction``, ``drift_std``, ``compression``, ``spacing``, ``lag_offset_std``, ``intrusion`` and ``band`` are
+    :func:`noisy_inputs`' ``correction`` and its namesakes; ``target_shift`` ``[3]`` (e.g. the given gravity) is subtracted from the target accelerations.
     Returns the statistics as plain lists (for logs).
     """
     rng = np.random.default_rng(seed)
@@ -47,7 +48,8 @@ def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, s
     target = RunningMoments(3)
     for _ in range(samples):
         w = episodes.window(*episodes.sample(rng))
-        x, a = noisy_inputs(w, noise_std, gen, noise_correction, drift_std, compression, spacing, lag_offset_std)
+        x, a = noisy_inputs(w, noise_std, gen, noise_correction, drift_std, compression, spacing, lag_offset_std,
+                            intrusion, band)
         g = make_graph(x, w.poses, w.meshes)
         for k, feats in model.normalizer_inputs(g).items():
             moments[k].add(feats)

@@ -14,7 +14,9 @@ import torch
 
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.errors import DataError
-from fluidmanip.graph.build import HISTORY, SceneMeshes
+from fluidmanip.geometry import torch_pose
+from fluidmanip.geometry.query import closest_faces
+from fluidmanip.graph.build import HISTORY, SceneMeshes, closest_on_feature
 from fluidmanip.integrator import acceleration
 
 
@@ -79,7 +81,8 @@ class EpisodeSet:
 
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
-                 spacing: float = 0.0, lag_offset_std: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                 spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
+                 band: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -108,6 +111,13 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     t-j moves by ``j (j - 1) / 2 b``) and the target is unchanged. A learned liquid that keeps holding itself up
     by its last accelerations where nothing holds it (in a turned jug) looks like this; the model learns
     that a support its walls and neighbours do not explain is not to be kept.
+
+    ``intrusion`` (spacings, with ``spacing`` and the contact ``band`` in m): one depth ``s`` ~ U(0, intrusion) per window
+    that moves every particle within ``band`` of an object's surface (the objects at frame t, as the invariant
+    features meet them) towards it, by ``s (1 - d / band)`` spacings at distance ``d`` (:func:`wall_shift`), the same
+    shift in every input frame, while the target still lands on the true next position. A liquid that sags into a
+    wall in a rollout looks like this, its nearest layer at the surface or in the solid, closer than any window of
+    the data: the model learns to push it back out in one frame, as the ground truth's collision step does.
     """
     x = w.positions[:-1]
     target = w.positions[-1]
@@ -127,7 +137,36 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         b = torch.randn(3, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * lag_offset_std
         j = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
         x = x + (0.5 * j * (j - 1))[:, None, None] * b
+    if intrusion > 0:
+        x = x + wall_shift(x[-1], w.poses[-2], w.meshes, intrusion, spacing, band, generator)[None]
     return x, acceleration(target, x[-1], x[-2])
+
+
+def wall_shift(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, intrusion: float, spacing: float, band: float,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+    """``[N, 3]`` the displacement of :func:`noisy_inputs`' ``intrusion`` for positions ``x`` ``[N, 3]`` (m, world) and
+    the objects at ``poses`` ``[Q, 7]``: towards the nearest surface within ``band`` (m), by ``s (1 - d / band)``
+    spacings at distance ``d`` from it, ``s`` ~ U(0, intrusion) drawn from ``generator``. Particles beyond the band,
+    and any already inside a solid, stay."""
+    if spacing <= 0 or band <= 0:
+        raise ValueError("intrusion needs the particle spacing and the contact band (m)")
+    s = float(torch.rand((), generator=generator)) * intrusion
+    shift = torch.zeros_like(x)
+    if meshes is None or meshes.num_objects == 0 or x.shape[0] == 0:
+        return shift
+    nearest = torch.full((x.shape[0],), float(band), dtype=x.dtype, device=x.device)
+    for k in range(meshes.num_objects):
+        face, uv, dist = closest_faces(meshes.bodies[k], poses[k], x, band)
+        dist = torch.as_tensor(dist, dtype=x.dtype, device=x.device)
+        hit = torch.nonzero((face >= 0) & (dist > 0) & (dist < nearest)).squeeze(1)
+        if hit.numel() == 0:
+            continue
+        tri = torch_pose.apply(poses[k], meshes.vertices[k][meshes.faces[k][face[hit]]]).to(x.dtype)  # [E, 3, 3] world
+        towards = closest_on_feature(x[hit], tri, uv[hit].to(x.dtype)) - x[hit]  # from the particle to the wall
+        gap = torch.linalg.norm(towards, dim=-1, keepdim=True).clamp_min(1e-12)
+        nearest[hit] = dist[hit]
+        shift[hit] = (s * spacing) * (1.0 - dist[hit, None] / band) * towards / gap
+    return shift
 
 
 def squeeze_shift(x: torch.Tensor, compression: float, spacing: float, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -56,6 +56,7 @@ class TrainConfig:
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
+    wall_intrusion: float = 0.0  # the deepest shift, in spacings, of a window's liquid towards its nearest wall within r_object (tapering to 0 at r_object's edge; one draw per window; the target still lands on the truth), so the model learns to push a liquid that sags into a wall back out
     lag_offset: float = 0.0  # std (in g, per axis) of one acceleration offset per window added to the whole liquid's acceleration history, last position and velocity kept, target unchanged: a remembered support that nothing explains is not to be kept
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
@@ -140,6 +141,7 @@ class TrainConfig:
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
         number("compression", 0.0, strict=False, high=0.5)
+        number("wall_intrusion", 0.0, strict=False, high=2.0)
         need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")
         if problems:
             # from_dict turns this into a ConfigError that names the config file.

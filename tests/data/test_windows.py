@@ -250,3 +250,39 @@ def test_lag_offset_shifts_every_history_acceleration_alike_and_keeps_the_last_s
     b = (acc - clean)[-1, 0]
     assert b.abs().max() > 1e-5
     torch.testing.assert_close(acc - clean, b.expand_as(acc), rtol=0, atol=1e-9)
+
+
+def test_wall_intrusion_moves_the_liquid_near_a_wall_into_it_and_the_target_brings_it_back():
+    """``intrusion``: particles within the contact band of a wall move towards it, most at the surface and not at all
+    beyond the band, alike in every input frame (velocities unchanged); the nearest layer can end inside the solid;
+    the target lands on the true next position. The depth is drawn per window, below ``intrusion``."""
+    import trimesh
+
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    spacing, band = 0.006, 0.0144
+    box = trimesh.creation.box([0.2, 0.2, 0.02])  # its top face at z = 0
+    meshes = SceneMeshes.from_arrays([(box.vertices - [0, 0, 0.01], box.faces)], [True], dtype=torch.float64)
+    column = torch.tensor([[0.0, 0.0, z] for z in (0.5, 1.5, 2.5, 3.5)], dtype=torch.float64) * spacing
+    pos = column[None].expand(HISTORY + 2, -1, -1).clone()
+    pos[..., 0] += torch.arange(HISTORY + 2, dtype=torch.float64)[:, None] * 1e-3  # sliding along the floor
+    poses = torch.tensor(np.tile(pose.make_pose([0, 0, 0.0], [0, 0, 0, 1.0]), (HISTORY + 1, 1, 1)))
+    w = Window(pos, poses, meshes)
+    x, a = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), intrusion=1.0, spacing=spacing, band=band)
+    shift = x - w.positions[:-1]
+    torch.testing.assert_close(shift, shift[-1:].expand_as(shift))  # the same in every frame
+    assert shift[..., :2].abs().max() < 1e-12  # along the floor's normal, downwards
+    dz = shift[-1, :, 2]
+    assert (dz[:2] < 0).all() and -dz[0] > -dz[1] > 0  # most at the surface
+    assert dz[2:].abs().max() < 1e-12  # 2.5 and 3.5 spacings up: beyond the band
+    d0 = 0.5 * spacing
+    s = -dz[0] / (spacing * (1 - d0 / band))  # the window's depth, in spacings
+    assert 0 < s < 1.0
+    torch.testing.assert_close(-dz[1], s * spacing * (1 - 1.5 * spacing / band))
+    torch.testing.assert_close(next_position(x[-1], x[-2], a), w.positions[-1])  # back to the truth
+    deep = [float(noisy_inputs(w, 0.0, torch.Generator().manual_seed(k), intrusion=1.0, spacing=spacing,
+                               band=band)[0][-1, 0, 2]) for k in range(12)]
+    assert len(set(deep)) == 12 and min(deep) < 0  # a new depth per window; some put the lowest particle in the solid
+    with pytest.raises(ValueError, match="intrusion needs the particle spacing and the contact band"):
+        noisy_inputs(w, 0.0, torch.Generator(), intrusion=1.0, spacing=spacing)

@@ -216,3 +216,22 @@ def test_support_memory_trains_rolls_out_and_is_checked(tiny_dataset, tmp_path):
     sim.set_meshes([ep.mesh_of(k) for k in range(len(ep.objects))], [o.kinematic for o in ep.objects], [o.plane for o in ep.objects])
     pred, _ = rollout(sim, ep.positions, ep.poses, 10)
     assert np.isfinite(pred).all()
+
+
+def test_wall_intrusion_is_checked_and_trains_the_barrier_the_data_alone_never_reach(tiny_dataset, tmp_path):
+    """The data never put a particle inside a wall, so the barrier's stiffness gets no gradient; windows whose
+    liquid is shifted into the walls do."""
+    from fluidmanip.training.train_config import TrainConfig
+
+    with pytest.raises(ValueError, match="wall_intrusion must be a finite number >= 0 and <= 2"):
+        TrainConfig(train=("x",), wall_intrusion=-0.5)
+    start = float(np.log(np.expm1(1.0)))
+    moved = {}
+    for depth in (0.0, 1.5):
+        cfg = small_config(tiny_dataset, tmp_path / f"in{depth}", invariant_features=True, gravity_given=True,
+                           pairwise=True, signed_walls=True, wall_force="normal", wall_barrier=True,
+                           wall_intrusion=depth, steps=4)
+        ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+        assert ck["config"]["wall_intrusion"] == depth
+        moved[depth] = abs(float(ck["model"]["barrier"]) - start)
+    assert moved[0.0] < 1e-7 and moved[1.5] > 1e-5, moved  # start: float32 rounding of softplus^-1(1)
