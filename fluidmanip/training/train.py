@@ -156,7 +156,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 
     w = episodes.window(i, t)
     x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std, compression, spacing, lag_offset_std,
-                        intrusion, settings.r_object)
+                        intrusion, settings.r_object if intrusion > 0 else 0.0)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
