@@ -14,9 +14,8 @@ import torch
 
 from fluidmanip.data.episodes import EpisodeFile
 from fluidmanip.errors import DataError
-from fluidmanip.geometry import torch_pose
 from fluidmanip.geometry.query import closest_faces
-from fluidmanip.graph.build import HISTORY, SceneMeshes, closest_on_feature
+from fluidmanip.graph.build import HISTORY, SceneMeshes, surface_points
 from fluidmanip.integrator import acceleration
 
 
@@ -161,8 +160,7 @@ def wall_shift(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, intrus
         hit = torch.nonzero((face >= 0) & (dist > 0) & (dist < nearest)).squeeze(1)
         if hit.numel() == 0:
             continue
-        tri = torch_pose.apply(poses[k], meshes.vertices[k][meshes.faces[k][face[hit]]]).to(x.dtype)  # [E, 3, 3] world
-        towards = closest_on_feature(x[hit], tri, uv[hit].to(x.dtype)) - x[hit]  # from the particle to the wall
+        towards = surface_points(meshes, k, poses[k], x[hit], face[hit], uv[hit]).to(x.dtype) - x[hit]  # to the wall
         gap = torch.linalg.norm(towards, dim=-1, keepdim=True).clamp_min(1e-12)
         nearest[hit] = dist[hit]
         shift[hit] = (s * spacing) * (1.0 - dist[hit, None] / band) * towards / gap

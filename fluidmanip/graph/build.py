@@ -140,6 +140,15 @@ def closest_on_feature(p: torch.Tensor, tri: torch.Tensor, uv: torch.Tensor, tol
     return torch.where((nz == 0)[:, None], on_face, torch.where((nz == 1)[:, None], on_edge, vertex))
 
 
+def surface_points(meshes: SceneMeshes, k: int, pose: torch.Tensor, p: torch.Tensor, face: torch.Tensor,
+                   uv: torch.Tensor) -> torch.Tensor:
+    """``[E, 3]`` world closest points to ``p`` ``[E, 3]`` on object ``k`` of ``meshes`` posed at ``pose`` ``[7]``, on
+    the faces ``face`` ``[E]`` and features ``uv`` ``[E, 2]`` that :func:`closest_faces` picked
+    (:func:`closest_on_feature`; differentiable in ``p`` and ``pose``)."""
+    tri = torch_pose.apply(pose, meshes.vertices[k][meshes.faces[k][face]])  # [E, 3, 3] world
+    return closest_on_feature(p, tri, uv)
+
+
 def build_graph(
     positions: torch.Tensor,
     poses: torch.Tensor,
@@ -280,8 +289,7 @@ def build_graph(
             found = found & (torch.as_tensor(dist, dtype=dtype, device=device) < r_object + reach.detach())
         hit = torch.nonzero(found).squeeze(1)
         if hit.numel():
-            tri = torch_pose.apply(pose_geo[k], meshes.vertices[k][meshes.faces[k][face[hit]]])  # [E, 3, 3] world
-            c = closest_on_feature(x[hit], tri, uv[hit])
+            c = surface_points(meshes, k, pose_geo[k], x[hit], face[hit], uv[hit])
             inside = torch.as_tensor(dist, device=device)[hit] < 0
             ol_recv.append(hit)
             ol_send.append(torch.full_like(hit, k))
