@@ -169,6 +169,7 @@ def build_graph(
     support_memory: bool = False,
     memory_clip: float = 0.0,
     memory_lags: int = 1,
+    memory_smooth: bool = False,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -216,6 +217,8 @@ def build_graph(
             their normals at t (:func:`fluidmanip.graph.memory.support_memory`; pairs' part, then walls'), m / frame^2.
         memory_clip: the longest ``a - g`` the support memory reads (m / frame^2; 0: no limit).
         memory_lags: the support memory reads the mean of the newest this many ``a - g`` (1 .. H - 1).
+        memory_smooth: the support memory weights each pair by a kernel of its distance at t-1 and t
+            (:func:`fluidmanip.graph.memory.pair_weight`), so it is continuous as pairs enter and leave ``r_liquid``.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -325,7 +328,8 @@ def build_graph(
         n_now = torch.where(inside[:, None], 1.0, -1.0).to(dtype) * offset / ol[2][:, 6:7].clamp_min(1e-12)
         q_now, q_prev = poses[-2, ol[1], 3:], poses[-3, ol[1], 3:]  # the objects at t and t-1
         n_prev = torch_pose.quat_rotate(q_prev, torch_pose.quat_rotate(torch_pose.quat_conj(q_now), n_now))
-        mem = support_memory_of(positions[-2], acc[-memory_lags:], recv, send, n_now, n_prev, ol[0], memory_clip)
+        mem = support_memory_of(positions[-2], acc[-memory_lags:], recv, send, n_now, n_prev, ol[0], memory_clip,
+                                x_now=x if memory_smooth else None, smooth_radius=r_liquid if memory_smooth else 0.0)
         k = 3 * (h - 1 if acceleration_lags is None else acceleration_lags)  # after the accelerations
         liquid = torch.cat([liquid[:, :k], mem, liquid[:, k:]], -1)
 

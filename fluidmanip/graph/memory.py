@@ -78,9 +78,23 @@ def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send:
     return _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
 
 
+def pair_weight(x_prev: torch.Tensor, x_now: torch.Tensor, recv: torch.Tensor, send: torch.Tensor, radius: float) -> torch.Tensor:
+    """``[E]`` the weight of each directed pair ``recv -> send`` in the decomposition: ``sqrt(k(r_{t-1}) k(r_t)) /
+    k(R / 2)``, ``k(r) = (1 - r^2 / R^2)^3`` for ``r < R`` (else 0), ``R`` the pairs' ``radius``. It falls to 0 as a
+    pair reaches ``R`` at either frame, so a pair that enters or leaves the graph changes the memory by nothing
+    rather than by a share of a particle's support. Not differentiable (like the pairs' presence)."""
+    def k(r: torch.Tensor) -> torch.Tensor:
+        return torch.clamp(1.0 - (r / radius) ** 2, min=0.0) ** 3
+
+    r_now = torch.linalg.norm(x_now[send] - x_now[recv], dim=-1).detach()
+    r_prev = torch.linalg.norm(x_prev[send] - x_prev[recv], dim=-1).detach()
+    return torch.sqrt(k(r_prev) * k(r_now)) / 0.421875  # k(R / 2) = (3 / 4)^3
+
+
 def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
                    wall_now: torch.Tensor, wall_prev: torch.Tensor, wall_recv: torch.Tensor, clip: float = 0.0,
-                   ridge: float | None = None, iterations: int | None = None) -> torch.Tensor:
+                   ridge: float | None = None, iterations: int | None = None, x_now: torch.Tensor | None = None,
+                   smooth_radius: float = 0.0) -> torch.Tensor:
     """``[N, 6]``: the last ``a - g`` ``lag`` ``[N, 3]`` (m / frame^2) explained as pushes along the pairs ``recv ->
     send`` and the walls of the previous frame: the pairs' part (along the pairs' directions at t-1), then the
     walls' part along the walls' normals at t.
@@ -98,6 +112,10 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
         wall_recv: ``[W]`` the edges' particles.
         clip: the longest ``lag`` read (m / frame^2, longer ones keep their direction; 0: no limit), so a
             landing's kick of several g is not carried on.
+        x_now, smooth_radius: with both (positions ``[N, 3]`` at t, the pairs' radius in m), each pair's share of the
+            decomposition is weighted by :func:`pair_weight` (the pair's column scaled by its square root): without it,
+            the smallest pushes are a discontinuous function of the pair set, and one pair crossing the radius moves
+            a resting particle's memory by as much as its weight; in a flow that is noise the memory carries on.
     """
     if clip:
         lag = lag * (clip / torch.linalg.norm(lag, dim=-1, keepdim=True).clamp_min(clip))
@@ -108,6 +126,8 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
         lag = lag.mean(0)
     d = x_prev[send] - x_prev[recv]
     d = d / torch.linalg.norm(d, dim=-1, keepdim=True).clamp_min(1e-12)
+    if x_now is not None and smooth_radius > 0:
+        d = d * torch.sqrt(pair_weight(x_prev, x_now, recv, send, smooth_radius))[:, None]
     pair, wall = decompose(lag, d, recv, send, wall_prev, wall_recv, ridge, iterations)
     n = lag.shape[0]
     return torch.cat([_pair_forces(pair, d, recv, send, n), _wall_forces(wall, wall_now, wall_recv, n)], -1)

@@ -75,7 +75,7 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0,
                          support_memory=cfg.support_memory, memory_lags=cfg.support_memory_lags,
                          memory_clip=cfg.support_memory_clip * float(np.linalg.norm(gravity_frame)) if cfg.support_memory else 0.0,
-                         **graph)
+                         memory_smooth=cfg.support_memory_smooth, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:

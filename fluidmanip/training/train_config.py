@@ -44,6 +44,7 @@ class TrainConfig:
     support_memory_init: float = 1.0  # support_memory: the pairs' and walls' weights at initialization (1: the memory starts whole)
     support_memory_lags: int = 1  # support_memory: how many of the newest a - g it reads, as their mean (1 .. 4): a one-frame memory kept whole integrates the network's corrections and swings
     support_memory_clip: float = 1.5  # support_memory: the longest last a - g it reads, in g (0: no limit), so a landing's kick is not carried on
+    support_memory_smooth: bool = False  # support_memory: each pair's share of the split weighted by a kernel of its distance at t-1 and t (graph.memory.pair_weight), so pairs entering and leaving the radius move the memory smoothly
     wall_barrier: bool = False  # wall_force normal / coulomb: a particle inside a wall's solid is pushed out by a learned stiffness (starting at 1 / frame^2) times its depth
     bounded_drag: bool = False  # wall_force "normal": drag coefficients in (0, 1) on the raw relative motion, so a wall can stop a particle's motion relative to it but never reverse it
     head_feature: bool = False  # the liquid above each particle (in layers, columns 1.5 spacings wide) as a liquid feature: the weight its pressure bears (needs gravity_given)
@@ -118,6 +119,7 @@ class TrainConfig:
              "acceleration_skip_smooth smooths the lags of acceleration_skip; set acceleration_skip: true")
         need(not self.support_memory or (self.invariant_features and self.gravity_given),
              "support_memory splits the last a - g of the invariant features; set invariant_features: true and gravity_given: true")
+        need(not self.support_memory_smooth or self.support_memory, "support_memory_smooth weights the support memory's pairs; set support_memory: true")
         need(1 <= self.support_memory_lags <= _MAX_LAGS,
              f"support_memory_lags must lie in 1 .. {_MAX_LAGS} (the model's history), got {self.support_memory_lags}")
         need(not self.wall_barrier or self.wall_force in ("normal", "coulomb"),

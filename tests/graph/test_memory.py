@@ -8,7 +8,7 @@ import trimesh
 
 from fluidmanip.geometry import pose
 from fluidmanip.graph.build import SceneMeshes, build_graph, lattice_density
-from fluidmanip.graph.memory import decompose, support_memory
+from fluidmanip.graph.memory import decompose, pair_weight, support_memory
 from fluidmanip.graph.neighbors import radius_pairs
 
 S = 0.006
@@ -132,3 +132,47 @@ def test_memory_lags_read_the_mean_of_the_newest_accelerations():
         torch.testing.assert_close(g.nodes["liquid"][0, 15:18], want * up / (1 + 0.005), rtol=1e-6, atol=1e-12)
     with pytest.raises(ValueError, match="memory_lags must lie in 1 .. 4"):
         _build(x, poses, meshes, support_memory=True, memory_lags=5)
+
+
+def _hanging_pair(r):
+    """Particle 0 on a floor (wall normal up), particle 1 at distance ``r`` beside it, level, both with a - g = +g:
+    only the pair can explain particle 1's support. Returns the memory ``[2, 6]`` without and with smoothing."""
+    radius = 1.5 * S
+    x = torch.tensor([[0.0, 0.0, 0.5 * S], [r, 0.0, 0.5 * S + 0.3 * S]], dtype=torch.float64)
+    recv, send = radius_pairs(x, radius)
+    n = torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)
+    lag = -G.expand(2, 3)
+    wall_recv = torch.zeros(1, dtype=torch.int64)
+    plain = support_memory(x, lag, recv, send, n, n, wall_recv, ridge=1e-6, iterations=200)
+    smooth = support_memory(x, lag, recv, send, n, n, wall_recv, ridge=1e-6, iterations=200, x_now=x, smooth_radius=radius)
+    return plain, smooth
+
+
+def test_smoothed_memory_does_not_jump_when_a_pair_leaves_the_radius():
+    """Plain, the memory of the particle beside the floor particle jumps by a good share of g as their distance
+    crosses the radius; weighted by the pair's kernel, it fades to nothing before the pair leaves."""
+    radius = 1.5 * S
+    # the pair's length is sqrt(d^2 + (0.3 S)^2); pick d so it sits just inside and just outside the radius
+    inside = float(np.sqrt((radius * (1 - 1e-4)) ** 2 - (0.3 * S) ** 2))
+    outside = float(np.sqrt((radius * (1 + 1e-4)) ** 2 - (0.3 * S) ** 2))
+    p_in, s_in = _hanging_pair(inside)
+    p_out, s_out = _hanging_pair(outside)
+    g = float(torch.linalg.norm(G))
+    assert float(torch.linalg.norm(p_in[1] - p_out[1])) > 0.05 * g  # plain: a jump at the radius
+    assert float(torch.linalg.norm(s_in[1] - s_out[1])) < 1e-4 * g  # smoothed: continuous (the plain jump is 500 times this)
+    # well inside the radius the smoothed pair still carries the support
+    _, s_near = _hanging_pair(S)
+    assert float(torch.linalg.norm(s_near[1, :3])) > 0.05 * g
+
+
+def test_pair_weight_is_a_kernel_of_both_frames_distances():
+    radius = 1.5 * S
+    x0 = torch.tensor([[0.0, 0.0, 0.0], [0.5 * radius, 0.0, 0.0], [0.0, 0.9 * radius, 0.0]], dtype=torch.float64)
+    x1 = x0.clone()
+    x1[2, 1] = 1.1 * radius  # the third particle has left the radius at t
+    recv, send = torch.tensor([0, 1, 0]), torch.tensor([1, 0, 2])
+    w = pair_weight(x0, x1, recv, send, radius)
+    torch.testing.assert_close(w[:2], torch.ones(2, dtype=torch.float64))  # R / 2 at both frames: 1, both directions
+    assert float(w[2]) == 0.0
+    w_still = pair_weight(x0, x0, recv, send, radius)
+    torch.testing.assert_close(w_still[2], torch.tensor((1 - 0.81) ** 3 / 0.421875, dtype=torch.float64))

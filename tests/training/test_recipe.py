@@ -199,13 +199,16 @@ def test_support_memory_trains_rolls_out_and_is_checked(tiny_dataset, tmp_path):
                        ({"support_memory": True, "invariant_features": True, "gravity_given": True,
                          "support_memory_clip": -1.0}, "support_memory_clip"),
                        ({"support_memory": True, "invariant_features": True, "gravity_given": True,
-                         "support_memory_lags": 5}, "support_memory_lags must lie in 1 .. 4")):
+                         "support_memory_lags": 5}, "support_memory_lags must lie in 1 .. 4"),
+                       ({"support_memory_smooth": True}, "support_memory_smooth weights")):
         with pytest.raises(ValueError, match=match):
             TrainConfig(train=("x",), **bad)
     cfg = small_config(tiny_dataset, tmp_path / "mem", invariant_features=True, gravity_given=True, pairwise=True,
-                       acceleration_lags=0, support_memory=True, support_memory_init=0.8, support_memory_lags=3, steps=2)
+                       acceleration_lags=0, support_memory=True, support_memory_init=0.8, support_memory_lags=3,
+                       support_memory_smooth=True, steps=2)
     ck = checkpoint.load(train(cfg, progress=False).checkpoint)
     assert ck["graph"]["support_memory"] and ck["graph"]["memory_clip"] > 0 and ck["graph"]["memory_lags"] == 3
+    assert ck["graph"]["memory_smooth"]
     assert ck["model_args"]["support_memory"] == 0 and ck["model_args"]["liquid_dim"] == 6
     sim, _ = checkpoint.simulator_from_checkpoint(tmp_path / "mem" / "checkpoint.pt")
     assert sim.model.memory is not None and abs(float(sim.model.memory.detach().mean()) - 0.8) < 0.05
