@@ -84,31 +84,18 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from fluidmanip.checkpoint import simulator_from_checkpoint
-    from fluidmanip.data import episodes as episode_format
     from fluidmanip.errors import FluidmanipError
+    from fluidmanip.experiments.still import screen_episodes
 
     over = {} if args.memory_smooth == "checkpoint" else {"memory_smooth": args.memory_smooth == "on"}
     try:
         sim, ckpt = simulator_from_checkpoint(args.checkpoint, crossing_offset=0.0, floor_catch=True, **over)
         radius = 1.5 * float(ckpt.get("spacing") or sim.settings.r_liquid / 1.8)
         rows = []
-        with episode_format.EpisodeFile(args.data) as ef:
-            names = episode_format.complete_episodes(ef.f)
-            for e in episodes:
-                if not 0 <= e < len(names):
-                    print(f"error: episode {e} is out of range; {args.data} holds {len(names)}", file=sys.stderr)
-                    return 2
-                ep = ef.load(e)
-                objects = [o.name for o in ep.objects]
-                if args.container not in objects:
-                    print(f"error: episode {e} has no object {args.container!r} (it has {objects}); pick one with --container",
-                          file=sys.stderr)
-                    return 2
-                receiver = objects.index(args.receiver) if args.receiver in objects else None
-                sim.set_meshes([ep.mesh_of(q) for q in range(len(ep.objects))], [o.kinematic for o in ep.objects],
-                               [o.plane for o in ep.objects])
-                row = screen_episode(sim, ep, args.frames, objects.index(args.container), receiver, radius)
-                rows.append({"episode": names[e], **row})
+        for name, ep, k in screen_episodes(sim, args.data, episodes, args.container):
+            objects = [o.name for o in ep.objects]
+            receiver = objects.index(args.receiver) if args.receiver in objects else None
+            rows.append({"episode": name, **screen_episode(sim, ep, args.frames, k, receiver, radius)})
     except (FluidmanipError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -43,31 +43,16 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from fluidmanip.checkpoint import simulator_from_checkpoint
-    from fluidmanip.data import episodes as episode_format
     from fluidmanip.errors import FluidmanipError
-    from fluidmanip.experiments.still import still_rollout
+    from fluidmanip.experiments.still import screen_episodes, still_rollout
 
     try:
         sim, ckpt = simulator_from_checkpoint(args.checkpoint, crossing_offset=0.0, floor_catch=True)
         radius = 1.5 * float(ckpt.get("spacing") or sim.settings.r_liquid / 1.8)
         rows = []
-        with episode_format.EpisodeFile(args.data) as ef:
-            names = episode_format.complete_episodes(ef.f)
-            for e in episodes:
-                if not 0 <= e < len(names):
-                    print(f"error: episode {e} is out of range; {args.data} holds {len(names)}", file=sys.stderr)
-                    return 2
-                ep = ef.load(e)
-                objects = [o.name for o in ep.objects]
-                if args.container not in objects:
-                    print(f"error: episode {e} has no object {args.container!r} (it has {objects}); pick one with --container",
-                          file=sys.stderr)
-                    return 2
-                k = objects.index(args.container)
-                sim.set_meshes([ep.mesh_of(q) for q in range(len(ep.objects))], [o.kinematic for o in ep.objects],
-                               [o.plane for o in ep.objects])
-                for r in still_rollout(sim, ep.positions, ep.poses, k, ep.mesh_of(k)[0], args.frames, at, radius):
-                    rows.append({"episode": names[e], **r})
+        for name, ep, k in screen_episodes(sim, args.data, episodes, args.container):
+            for r in still_rollout(sim, ep.positions, ep.poses, k, ep.mesh_of(k)[0], args.frames, at, radius):
+                rows.append({"episode": name, **r})
     except (FluidmanipError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -1,8 +1,8 @@
 """The shipped demo model's accuracy on a fixed short episode: the held-out pour's first 30 frames.
 
-Its Chamfer distance there is 2.15 mm averaged over the 30 frames and 3.51 mm at the last frame (the copied
+Its Chamfer distance there is 1.83 mm averaged over the 30 frames and 3.30 mm at the last frame (the copied
 frames 0..5 included, as the demo reports it). The same network with the liquid-liquid offsets reversed gives
-39.2 mm and 115.9 mm on the same frames, so the bounds below (about 21 % and 31 % above the shipped model's
+17.7 mm and 56.2 mm on the same frames, so the bounds below (about 20 % and 30 % above the shipped model's
 values; the rollout is deterministic on a CPU, the margins absorb a change of thread count) catch such a
 bug. Retraining the demo model means measuring these two numbers again.
 """
@@ -15,7 +15,7 @@ from fluidmanip.typed_config import to_dict
 from fluidmanip.demo import DEMO_CHECKPOINT, DEMO_SEED, held_out_pour
 
 FRAMES = 30
-MEAN_MM, LAST_MM = 2.6, 4.6
+MEAN_MM, LAST_MM = 2.2, 4.3
 
 
 @pytest.mark.slow

@@ -51,3 +51,23 @@ def still_rollout(sim, positions: np.ndarray, poses: np.ndarray, container: int,
                     "model": container_stats(pred[t], poses[t, container], container_vertices, radius),
                     "truth": container_stats(positions[t], poses[t, container], container_vertices, radius)})
     return out
+
+
+def screen_episodes(sim, data, episodes: list[int], container: str):
+    """Yields ``(name, episode, k)`` for each position in ``episodes`` of the episode file ``data``, with ``sim``
+    holding that episode's meshes and ``k`` the index of its object named ``container``. Raises ValueError naming
+    the fix for a position out of range or an episode without such an object (the screens' one-line errors)."""
+    from fluidmanip.data import episodes as episode_format
+
+    with episode_format.EpisodeFile(data) as ef:
+        names = episode_format.complete_episodes(ef.f)
+        for e in episodes:
+            if not 0 <= e < len(names):
+                raise ValueError(f"episode {e} is out of range; {data} holds {len(names)}")
+            ep = ef.load(e)
+            objects = [o.name for o in ep.objects]
+            if container not in objects:
+                raise ValueError(f"episode {e} has no object {container!r} (it has {objects}); pick one with --container")
+            sim.set_meshes([ep.mesh_of(q) for q in range(len(ep.objects))], [o.kinematic for o in ep.objects],
+                           [o.plane for o in ep.objects])
+            yield names[e], ep, objects.index(container)
