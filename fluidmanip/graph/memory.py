@@ -114,8 +114,9 @@ def support_memory(x_prev: torch.Tensor, lag: torch.Tensor, recv: torch.Tensor, 
             landing's kick of several g is not carried on.
         x_now, smooth_radius: with both (positions ``[N, 3]`` at t, the pairs' radius in m), each pair's share of the
             decomposition is weighted by :func:`pair_weight` (the pair's column scaled by its square root): without it,
-            the smallest pushes are a discontinuous function of the pair set, and one pair crossing the radius moves
-            a resting particle's memory by as much as its weight; in a flow that is noise the memory carries on.
+            the smallest pushes are a discontinuous function of the pair set (one pair crossing the radius beside a
+            floor particle moves its neighbour's memory by 0.10 g, tests/graph/test_memory.py); in a flow that is
+            noise the memory carries on.
     """
     if clip:
         lag = lag * (clip / torch.linalg.norm(lag, dim=-1, keepdim=True).clamp_min(clip))
