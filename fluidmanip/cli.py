@@ -297,13 +297,16 @@ def _evaluate_suite(args) -> int:
     out = args.out or Path("results") / args.suite
     only = [n for n in (args.sets or "").split(",") if n]
     sets = suite.test_sets(args.suite, args.data_dir, args.episodes, args.seed, args.frames, args.workers, only or None)
+    pair = tuple(p.strip() for p in args.pair.split(","))
+    if len(pair) != 2 or not all(pair):
+        raise FluidmanipError(f"--pair names two model labels, a,b (e.g. full,gns); got {args.pair!r}")
     rollouts = suite.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
-                              args.project_crossings, episodes=args.episodes)
+                                  args.project_crossings, episodes=args.episodes, references_dir=args.references_dir)
     if args.only_rollouts:
         return 0
     summary = suite.summarize(rollouts)
     summary = suite.with_earlier_rows(summary, out) if args.references_only else summary
-    written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos)
+    written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos, pair=pair)
     write_resolved(args.options, out, "evaluate", folder=True)
     print(table1(summary, list(sets)))
     for w in written:

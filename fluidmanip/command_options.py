@@ -175,6 +175,10 @@ class EvaluateOptions:
                                                "beside OUT/results.json's learned rows")
     only_rollouts: bool = option(False, help="write the missing rollouts and stop (run several at once on disjoint "
                                              "--models, then report)")
+    references_dir: Path | None = option(None, help="suite: where the references' rollouts are kept (default "
+                                                    "OUT/rollouts); name one folder for a raw and a projected suite")
+    pair: str = option("full,gns", help="suite: two model labels whose per-episode paired differences "
+                                        "(bootstrap intervals) are reported, a,b (the report skips it without both)")
 
 
 @dataclass(kw_only=True)

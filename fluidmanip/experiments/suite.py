@@ -22,7 +22,8 @@ import numpy as np
 from fluidmanip.errors import ConfigError
 from fluidmanip.evaluation.evaluate import evaluate_file
 from fluidmanip.files import write_json, write_text
-from fluidmanip.reports import comparison
+from fluidmanip.graph.build import HISTORY  # frames 0..H of every rollout are ground truth
+from fluidmanip.reports import comparison, paired
 from fluidmanip.reports.suite_figures import figure9, snapshots, video
 from fluidmanip.reports.suite_tables import TABLE3_OBJECTS, kinds, physics_table, table1, table3
 from fluidmanip.trivial.registry import check_model_names, reference_rollouts
@@ -45,6 +46,10 @@ SUITES = {
         "Teapot": "teapot",
     },
 }
+# The paper's unseen shapes per suite (pooled in the paired differences).
+UNSEEN = {"paper": ("Wine-Beaker", "Martini-Bottle")}
+# The pair whose per-episode differences the report gives (the paper's claim: Full beats GNS).
+PAIR = ("full", "gns")
 # Sets whose first episode is drawn as a snapshot grid (and, with --videos, a video) of all models.
 SNAPSHOT_SETS = {
     "paper": ("Wine-Beaker", "Martini-Bottle"),
@@ -75,9 +80,10 @@ def test_sets(suite: str, data_dir: Path, episodes: int, seed: int, frames: int 
 
 def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path, device: str = "cpu",
                  frames: int | None = None, project_crossings: bool = False,
-                 episodes: int | None = None) -> dict[tuple[str, str], Path]:
+                 episodes: int | None = None, references_dir: Path | None = None) -> dict[tuple[str, str], Path]:
     """Roll every model out on every set (its first ``episodes`` episodes, ``frames`` frames), and write the
-    references' rollouts beside them; an existing rollout file is kept. Keys are ``(model or reference, set)``.
+    references' rollouts beside them (or into ``references_dir``, so that a raw and a projected suite share
+    them); an existing rollout file is kept. Keys are ``(model or reference, set)``.
 
     ``project_crossings`` turns the crossing projection on for every model (offset half a particle
     spacing), so that all models are compared under the same post-step correction.
@@ -100,7 +106,7 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
                              episodes=None if episodes is None else list(range(episodes)))
             paths[(model, name)] = path
     for name, data in sets.items():
-        refs = reference_rollouts(data, out / "rollouts", name, frames=frames, device=device,
+        refs = reference_rollouts(data, Path(references_dir or out / "rollouts"), name, frames=frames, device=device,
                                   episodes=None if episodes is None else list(range(episodes)))
         paths.update({(ref, name): p for ref, p in refs.items()})
     return paths
@@ -114,6 +120,7 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
         r = evaluate_file(path, leaks=True)
         curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
         med = np.median(curves, 0)
+        leaks = [e["leak_fraction_predicted"] for e in r["episodes"]]
         out.setdefault(model, {})[name] = {
             "kind": r["kind"],
             "solver": r["solver"],
@@ -122,8 +129,12 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
             "ms_per_step": r["ms_per_step_mean"],
             "particles": int(np.mean([e["particles"] for e in r["episodes"]])),
             "episodes": len(r["episodes"]),
-            "leak_fraction_predicted": float(np.mean([e["leak_fraction_predicted"] for e in r["episodes"]])),
-            "leak_fraction_max": float(np.max([e["leak_fraction_predicted"] for e in r["episodes"]])),
+            "leak_fraction_predicted": float(np.mean(leaks)),
+            "leak_fraction_max": float(np.max(leaks)),
+            # per episode, in the test set's order (paired differences between models: reports.paired)
+            "chamfer_mm_episodes": [float(e["chamfer_mm"]) for e in r["episodes"]],
+            "leak_episodes": [float(x) for x in leaks],
+            "curves_episodes": np.round(curves, 2).tolist(),
             "poured_gap_max": float(np.max([e.get("poured_gap", np.nan) for e in r["episodes"]])),
             "density_gap_max": float(np.max([e["density_gap"] for e in r["episodes"]])),
             "curve_mean": curves.mean(0).tolist(),
@@ -143,21 +154,37 @@ def with_earlier_rows(summary: dict, out: Path) -> dict:
 
 
 def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_OBJECTS, suite: str = "paper",
-                       videos: bool = False) -> list[Path]:
+                       videos: bool = False, pair: tuple[str, str] = PAIR) -> list[Path]:
     """Write the suite's pages into ``out``: ``results.json`` (``summary``), Table 1, the physics table, Table 3
     (graph sizes of ``objects``), Figure 9, and snapshots (with ``videos``, mp4s too) of the learned models on the
-    suite's snapshot sets; returns the paths written."""
+    suite's snapshot sets; with both models of ``pair`` in ``summary``, also their paired per-episode
+    differences (``paired.md``, ``paired_curves.png``), and the snapshots show the episode and the frames where
+    the two differ most. Returns the paths written."""
     sets = list(dict.fromkeys(name for _, name in rollouts))
     written = [write_text(out / "table1.md", table1(summary, sets)), write_json(out / "results.json", summary),
                write_text(out / "physics.md", physics_table(summary, sets)), write_text(out / "table3_graph_sizes.md", table3(objects))]
     written.append(figure9(summary, sets, out / "figure9_chamfer_curves.png"))
+    a, b = pair
+    paired_on = a in summary and b in summary
+    if paired_on:
+        groups = {"unseen shapes": [n for n in UNSEEN.get(suite, ()) if n in sets], "all sets": sets}
+        rows = paired.paired_rows(summary, a, b, sets, groups)
+        written.append(write_text(out / "paired.md", paired.paired_table(rows, a, b)))
+        fig = paired.paired_figure(summary, a, b, sets, HISTORY + 1, out / "paired_curves.png")
+        if fig:
+            written.append(fig)
     # Pictures show the ground truth and the learned models; the references' numbers are in the tables.
     k = kinds(summary)
     rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is comparison.LEARNED}
     for name in SNAPSHOT_SETS.get(suite, ()):
         if name in sets:
             stem = name.lower().replace('-', '_')
-            p = snapshots(rollouts, name, out / f"snapshots_{stem}.png")
+            where = paired.divergence(summary, a, b, name, HISTORY + 1) if paired_on else None
+            episode, frames = 0, None
+            if where is not None:
+                last = len(summary[a][name]["curve_mean"]) - 1
+                episode, frames = where[0], paired.snapshot_frames(where[1], HISTORY, last)
+            p = snapshots(rollouts, name, out / f"snapshots_{stem}.png", episode=episode, frames=frames)
             if p:
                 written.append(p)
             if videos:

@@ -77,15 +77,18 @@ def _panels(rollouts: dict[tuple[str, str], Path], name: str, episode: int):
     return panels, objects
 
 
-def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0) -> Path | None:
-    """Ground truth and every model's rollout of one episode of set ``name``, side by side over time."""
+def snapshots(rollouts: dict[tuple[str, str], Path], name: str, path: Path, episode: int = 0,
+              frames: list[int] | None = None) -> Path | None:
+    """Ground truth and every model's rollout of one episode of set ``name``, side by side at ``frames``
+    (default: five frames evenly from the first predicted one to the last)."""
     from fluidmanip.viz.render import render_snapshots
 
     panels, objects = _panels(rollouts, name, episode)
     if objects is None:
         return None
-    frames = len(panels[0][1])
-    render_snapshots(path, panels, objects, sorted({int(x) for x in np.linspace(HISTORY, frames - 1, 5)}))
+    count = len(panels[0][1])
+    frames = frames or sorted({int(x) for x in np.linspace(HISTORY, count - 1, 5)})
+    render_snapshots(path, panels, objects, [f for f in frames if 0 <= f < count])
     return path
 
 

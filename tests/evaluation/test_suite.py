@@ -47,6 +47,10 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert set(res["full"]) == {"Rotation", "Wine-Beaker"}
     assert res["full"]["Rotation"]["kind"] == "learned" and res["static"]["Rotation"]["kind"] == "trivial"
     assert res["chaos_floor"]["Rotation"]["kind"] == "floor"
+    assert len(res["full"]["Rotation"]["chamfer_mm_episodes"]) == len(res["full"]["Rotation"]["curves_episodes"]) == 1
+    paired_md = (tmp_path / "res" / "paired.md").read_text()  # full - gns per episode, both sets
+    assert "| full − gns mm | 95 % interval |" in paired_md and "| Rotation | 1 |" in paired_md
+    assert "| **all sets** (pooled) | 2 |" in paired_md and (tmp_path / "res" / "paired_curves.png").exists()
     table = (tmp_path / "res" / "table1.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| Rotation") or line.startswith("| Wine-Beaker")]
     assert [row.count("**") for row in rows] == [2, 2]  # one best learned cell per row
@@ -75,7 +79,10 @@ def test_suite_rollouts_with_projection(tiny_dataset, tmp_path):
                       stats_samples=2, valid_every=0)
     ck = train(cfg, progress=False).checkpoint
     assert load(ck)["graph"]["crossing_offset"] == 0.0
-    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", frames=10, project_crossings=True, episodes=1)
+    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", frames=10, project_crossings=True, episodes=1,
+                         references_dir=tmp_path / "refs")
+    assert paths[("carried", "S")] == tmp_path / "refs" / "carried-S.h5" and paths[("carried", "S")].exists()
+    assert not list((tmp_path / "res" / "rollouts").glob("carried-*"))  # shared with a raw suite, not copied
     import h5py
 
     with h5py.File(paths[("m", "S")], "r") as f:
