@@ -4,6 +4,7 @@
 under ``ROOT`` and writes ``ROOT/README.md`` plus ``ROOT/mpc_pours.png``; it runs nothing itself:
 
     ROOT/novel/results.json            fluidmanip evaluate --suite novel ... --out ROOT/novel
+    ROOT/novel-projected/results.json  the same with --project-crossings (optional; its learned rows are added)
     ROOT/two_jugs/two_jugs.json        fluidmanip experiment two-jugs ... --out ROOT/two_jugs
     ROOT/cement_mixer/cement_mixer.json  fluidmanip experiment cement-mixer ... --out ROOT/cement_mixer
     ROOT/tunnelling/tunnelling.json    fluidmanip experiment tunnelling ... --out ROOT/tunnelling
@@ -62,23 +63,34 @@ def _novel(root: Path) -> list[str]:
     if res is None:
         return ["(missing: run `fluidmanip evaluate --suite novel`)"]
     kinds = {m: comparison.kind_of(next(iter(sets.values()), {}), m) for m, sets in res.items()}
+    # The same suite with the crossing projection on: its learned rows beside the raw ones (its references
+    # are the same rollouts, shown once).
+    projected = _read(root / "novel-projected" / "results.json") or {}
+    projected = {f"{m} + projection": sets for m, sets in projected.items()
+                 if comparison.kind_of(next(iter(sets.values()), {}), m) is comparison.LEARNED}
+    kinds.update({m: comparison.LEARNED for m in projected})
+    res = {**res, **projected}
     lines = [*_provenance(root / "novel"),
-             "| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | ms/step | episodes |",
-             "|---|---|---|---|---|---|---|"]
+             "| task | model | particles | Chamfer mm (mean ± std) | inside walls at end | density gap (max) | ms/step | episodes |",
+             "|---|---|---|---|---|---|---|---|"]
     tasks = list(dict.fromkeys(name for sets in res.values() for name in sets))
     for name in tasks:
         for model in _by_kind([m for m in res if name in res[m]], kinds):
             r = res[model][name]
             lines.append(f"| {name} | {_label(model, kinds[model])} | {r.get('particles', '')} | {r['chamfer_mm_mean']:.1f} ± "
                          f"{r['chamfer_mm_std']:.1f} | {_num(r.get('leak_fraction_predicted'), '{:.3f}')} | "
+                         f"{_num(100 * r['density_gap_max'] if 'density_gap_max' in r else None, '{:.0f} %')} | "
                          f"{_num(r.get('ms_per_step'), '{:.0f}')} | "
                          f"{r.get('episodes', '')} |")
     table = {name: {m: res[m][name]["chamfer_mm_mean"] for m in res if name in res[m]} for name in tasks}
     words = comparison.verdict_lines(table, kinds, "Chamfer distance, mm")
     lines += ["", *words] if words else ["", "(no trivial rows: rerun the suite command to add them)"]
-    videos = sorted(p.name for p in (root / "novel").glob("video_*.mp4"))
-    lines += ["", "Snapshots: " + ", ".join(f"`novel/{p.name}`" for p in sorted((root / "novel").glob("snapshots_*.png"))),
-              "Videos (ground truth | learned): " + (", ".join(f"`novel/{v}`" for v in videos) or "none")]
+    for folder in ("novel", "novel-projected"):
+        pics = sorted((root / folder).glob("snapshots_*.png")) if (root / folder).is_dir() else []
+        videos = sorted((root / folder).glob("video_*.mp4")) if (root / folder).is_dir() else []
+        if pics or folder == "novel":
+            lines += ["", f"Snapshots ({folder}): " + ", ".join(f"`{folder}/{p.name}`" for p in pics),
+                      "Videos (ground truth | learned): " + (", ".join(f"`{folder}/{v.name}`" for v in videos) or "none")]
     tj = _read(root / "two_jugs" / "two_jugs.json")
     if tj:
         refs = list(dict.fromkeys(n for v in tj.values() for n in v.get("references", {})))

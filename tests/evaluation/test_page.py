@@ -16,6 +16,13 @@ def test_page_collects_every_part(tmp_path):
          "static": {"Stirring": {"chamfer_mm_mean": 1.9, "chamfer_mm_std": 0.0, "particles": 2100, "episodes": 2,
                                  "kind": "trivial"}}}))
     (root / "novel" / "PROVENANCE.md").write_text("Measured with the current ground truth.")
+    (root / "novel-projected").mkdir()  # the same suite with the projection: only its learned rows are added
+    (root / "novel-projected" / "results.json").write_text(json.dumps(
+        {"full": {"Stirring": {"chamfer_mm_mean": 7.5, "chamfer_mm_std": 0.5, "particles": 2100, "episodes": 2,
+                               "leak_fraction_predicted": 0.0, "ms_per_step": 95.0, "density_gap_max": 0.12}},
+         "static": {"Stirring": {"chamfer_mm_mean": 1.9, "chamfer_mm_std": 0.0, "particles": 2100, "episodes": 2,
+                                 "kind": "trivial"}}}))
+    (root / "novel-projected" / "snapshots_stirring.png").write_bytes(b"png")
     (root / "cement_mixer").mkdir()
     (root / "cement_mixer" / "cement_mixer.json").write_text(json.dumps({"ground truth": {"mean_rad_s": 1.5, "curve": [0, 1]}}))
     (root / "tunnelling").mkdir()
@@ -40,7 +47,10 @@ def test_page_collects_every_part(tmp_path):
                  angles=np.linspace(0, 1, 20))
     assert cli.main(["report", "manipulation", "--root", str(root)]) == 0
     page = (root / "README.md").read_text()
-    assert "| Stirring | full | 2100 | 12.3 ± 1.0 |" in page and "| Stirring | static (trivial) | 2100 | 1.9 ± 0.0 |" in page
+    assert "| Stirring | full | 2100 | 12.3 ± 1.0 | 0.000 | – | 90 | 2 |" in page
+    assert "| Stirring | static (trivial) | 2100 | 1.9 ± 0.0 |" in page and page.count("| Stirring | static (trivial)") == 1
+    assert "| Stirring | full + projection | 2100 | 7.5 ± 0.5 | 0.000 | 12 % | 95 | 2 |" in page
+    assert "Snapshots (novel-projected): `novel-projected/snapshots_stirring.png`" in page
     assert "- Stirring: full 12.3 mm is worse than the trivial static 1.9 mm." in page
     assert "> Measured with the current ground truth." in page
     assert "(no trivial rows: rerun `fluidmanip experiment cement-mixer` to add them)" in page
