@@ -353,7 +353,7 @@ def cmd_control_pour(args) -> int:
                            tilt_weight=args.tilt_weight, gain_window=args.gain_window, gain_range=(0.2, args.gain_max),
                            split_switch=not args.no_split_switch, return_rate=args.return_rate, max_rate=args.max_rate)
     report = run_pour(args.checkpoint, args.target, args.out, frames=args.frames, seed=args.seed, settings=settings,
-                      video=not args.no_video, closed_loop=args.closed_loop)
+                      video=not args.no_video, closed_loop=args.closed_loop, project_crossings=args.project_crossings)
     write_resolved(args.options, args.out, "control-pour", folder=True)
     print(json.dumps(report, indent=1))
     return 0

@@ -220,6 +220,8 @@ class ControlPourOptions:
     closed_loop: bool = option(False, help="apply each plan to the ground truth and replan from its state "
                                            "(default: the paper's open loop)")
     paper_switch: bool = option(False, help="switch stages on the measured fill (the paper's rule)")
+    project_crossings: bool = option(False, help="plan with the learned model's crossing projection on (default: "
+                                                 "as the checkpoint has it)")
     no_video: bool = option(False, help="no mp4")
 
 

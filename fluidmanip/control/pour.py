@@ -56,8 +56,10 @@ class PourSetup:
         return self.params.spacing
 
 
-def setup_pour(checkpoint: Path, target: float, frames: int, seed: int = 0) -> PourSetup:
-    """Stage 1, set-up: the pour scene for ``frames`` planned frames, settled once for both simulators."""
+def setup_pour(checkpoint: Path, target: float, frames: int, seed: int = 0, project_crossings: bool = False) -> PourSetup:
+    """Stage 1, set-up: the pour scene for ``frames`` planned frames, settled once for both simulators.
+    ``project_crossings``: the learned model plans and rolls out with the crossing projection on (at the
+    checkpoint's offset when it has one, else :func:`fluidmanip.projection.default_offset`)."""
     from fluidmanip.checkpoint import simulator_from_checkpoint
     from fluidmanip.control.cup import cavity_volume, fill_fraction, in_cup
     from fluidmanip.control.mpc import PourTask
@@ -67,7 +69,15 @@ def setup_pour(checkpoint: Path, target: float, frames: int, seed: int = 0) -> P
     from fluidmanip.groundtruth.settling import settle
     from fluidmanip.groundtruth.solver import PBFSolver
 
-    sim, ckpt = simulator_from_checkpoint(checkpoint)
+    from fluidmanip.checkpoint import load
+    from fluidmanip.projection import default_offset
+
+    over = {}
+    if project_crossings:
+        ck = load(checkpoint)
+        baked = float(ck.get("graph", {}).get("crossing_offset", 0.0) or 0.0)
+        over = {"crossing_offset": baked if baked > 0 else default_offset(float(ck.get("spacing", 0.006)))}
+    sim, ckpt = simulator_from_checkpoint(checkpoint, **over)
     spacing = float(ckpt.get("spacing", 0.006))
     params = PBFParams(spacing=spacing)
     cfg, geo = pour_scene(seed, frames + HISTORY + 1)
@@ -141,7 +151,7 @@ def replay_pour(setup: PourSetup, result, closed_loop: bool = False) -> PourRepl
 
 
 def report_pour(out: Path, checkpoint: Path, target: float, frames: int, seed: int, settings, closed_loop: bool, result,
-                rep: PourReplay, video: bool = True) -> dict:
+                rep: PourReplay, video: bool = True, projected: bool = False) -> dict:
     """Stage 4, report: report.json, controls.npz, scene.json, fill.png and (``video``) pour.mp4 in ``out``."""
     from fluidmanip.control.mpc import MPCSettings
     from fluidmanip.graph.build import HISTORY
@@ -159,6 +169,7 @@ def report_pour(out: Path, checkpoint: Path, target: float, frames: int, seed: i
         "scene_seed": seed,
         "checkpoint": str(checkpoint),
         "predict_outflow": settings.predict_outflow,
+        "projected": projected,  # the learned model planned with the crossing projection on
         "settings": asdict(settings),
         "plans": result.log,  # per replanning: frame, stage, cost and the switch forecast (gain, forecast final fill, growth)
     }
@@ -182,7 +193,7 @@ def report_pour(out: Path, checkpoint: Path, target: float, frames: int, seed: i
 
 
 def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed: int = 0, settings=None,
-             video: bool = True, closed_loop: bool = False) -> dict:
+             video: bool = True, closed_loop: bool = False, project_crossings: bool = False) -> dict:
     """MPC pour to ``target`` (fraction of the cup); writes report.json, controls.npz, fill.png, pour.mp4.
 
     Open loop (the paper): the plan is applied to the learned model and the resulting jug motion is
@@ -191,7 +202,9 @@ def run_pour(checkpoint: Path, target: float, out: Path, frames: int = 300, seed
     for comparison. The stages: :func:`setup_pour`, :func:`plan_pour`, :func:`replay_pour`, :func:`report_pour`.
     """
     out.mkdir(parents=True, exist_ok=True)
-    setup = setup_pour(checkpoint, target, frames, seed)
+    setup = setup_pour(checkpoint, target, frames, seed, project_crossings)
     result = plan_pour(setup, frames, settings, closed_loop)
     rep = replay_pour(setup, result, closed_loop)
-    return report_pour(out, checkpoint, target, frames, seed, settings, closed_loop, result, rep, video)
+    report = report_pour(out, checkpoint, target, frames, seed, settings, closed_loop, result, rep, video,
+                         projected=setup.sim.settings.crossing_offset > 0)
+    return report

@@ -188,6 +188,8 @@ def _pours(root: Path, figure_runs: str = "*") -> tuple[list[str], dict]:
             rule += "; switch inside a segment"
         if r.get("settings", {}).get("tilt_weight", 1.0) == 0.0:
             rule += "; the paper's stage-1 cost alone"
+        if r.get("projected"):
+            rule += "; model with the crossing projection"
         loop = "closed (replans from the ground truth)" if r.get("closed_loop") else "open (plan in the model, replayed)"
         rates = ""
         if "max_rate" in st:

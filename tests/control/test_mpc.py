@@ -101,10 +101,11 @@ def test_control_pour_command_runs_end_to_end(tiny_dataset, tmp_path):
     r = subprocess.run([sys.executable, "-m", "fluidmanip.cli", "control", "pour", "--target", "0.3", "--checkpoint", str(ck),
                         "--out", str(tmp_path / "closed"), "--frames", "4", "--horizon", "3", "--replan", "2", "--iterations", "1",
                         "--closed-loop", "--return-rate", "0.03", "--gain-window", "0", "--gain-max", "2", "--no-split-switch",
-                        "--no-video"], capture_output=True, text=True)
+                        "--project-crossings", "--no-video"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads((tmp_path / "closed" / "report.json").read_text())
     assert report["closed_loop"] and report["settings"]["return_rate"] == 0.03 and report["settings"]["gain_range"] == [0.2, 2.0]
+    assert report["projected"] and not json.loads((tmp_path / "pour" / "report.json").read_text())["projected"]
     assert not report["settings"]["split_switch"] and len(report["plans"]) == 2
 
 
