@@ -81,7 +81,7 @@ class EpisodeSet:
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                  spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
-                 band: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                 band: float = 0.0, restore_pole: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -117,8 +117,19 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     shift in every input frame, while the target still lands on the true next position. A liquid that sags into a
     wall in a rollout looks like this, its nearest layer at the surface or in the solid, closer than any window of
     the data: the model learns to push it back out in one frame, as the ground truth's collision step does.
+
+    ``restore_pole`` p in [0, 1) (None: the targets above): every perturbation of the inputs (noise, drift,
+    compression, intrusion) is answered alike. With ``E_t``, ``E_{t-1}`` ``[N, 3]`` the inputs' errors at the last two
+    frames, the target acceleration is the true one minus ``K E_t + D (E_t - E_{t-1})``, ``K = (1 - p)^2``,
+    ``D = 1 - p^2``. A rollout that answers its own errors so decays them as ``p^t`` (a double pole at p of
+    ``e_{t+1} = (2 - K - D) e_t - (1 - D) e_{t-1}``); p = 0 is ``correction`` 1's return in one frame, which turns
+    unstable once the network over-answers by a third (a pole at -1 for a gain of 4/3), while p = 0.5 stands
+    a gain up to 16/7. The noise's ``correction`` must then be 1 (p sets it).
     """
+    if restore_pole is not None and not (0.0 <= restore_pole < 1.0 and correction == 1.0):
+        raise ValueError(f"restore_pole must lie in [0, 1) with correction 1, got {restore_pole} with {correction}")
     x = w.positions[:-1]
+    x_true = x
     target = w.positions[-1]
     h = x.shape[0] - 1
     if noise_std > 0:
@@ -138,6 +149,12 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         x = x + (0.5 * j * (j - 1))[:, None, None] * b
     if intrusion > 0:
         x = x + wall_shift(x[-1], w.poses[-2], w.meshes, intrusion, spacing, band, generator)[None]
+    if restore_pole is not None:
+        k, d = (1.0 - restore_pole) ** 2, 1.0 - restore_pole ** 2
+        e_now, e_before = x[-1] - x_true[-1], x[-2] - x_true[-2]
+        # x_{t+1} = x_t + v_t + a: keeping (1 - K) E_t + (1 - D) (E_t - E_{t-1}) of the errors in the next position
+        # is the acceleration a_true - K E_t - D (E_t - E_{t-1}).
+        target = w.positions[-1] + (1.0 - k) * e_now + (1.0 - d) * (e_now - e_before)
     return x, acceleration(target, x[-1], x[-2])
 
 

@@ -58,6 +58,7 @@ class TrainConfig:
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
     wall_intrusion: float = 0.0  # the deepest shift, in spacings, of a window's liquid towards its nearest wall within r_object (tapering to 0 at r_object's edge; one draw per window; the target still lands on the truth), so the model learns to push a liquid that sags into a wall back out
+    restore_pole: float | None = None  # every input perturbation (noise, drift, compression, wall_intrusion) answered by a target that removes K E_t + D (E_t - E_{t-1}) of the last two frames' errors, K = (1 - p)^2, D = 1 - p^2, so a rollout's errors decay as p^t (data.windows.noisy_inputs); None: each perturbation's own target (noise_correction 1 is p = 0, one-frame return, unstable once the network over-answers by a third); needs noise_correction 1
     lag_offset: float = 0.0  # std (in g, per axis) of one acceleration offset per window added to the whole liquid's acceleration history, last position and velocity kept, target unchanged: a remembered support that nothing explains is not to be kept
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
     steps: int = 2000  # gradient steps (paper: 2M)
@@ -144,6 +145,10 @@ class TrainConfig:
         number("noise_correction", 0.0, strict=False, high=1.0)
         number("compression", 0.0, strict=False, high=0.5)
         number("wall_intrusion", 0.0, strict=False, high=2.0)
+        need(self.restore_pole is None or (math.isfinite(self.restore_pole) and 0.0 <= self.restore_pole < 1.0),
+             f"restore_pole must lie in [0, 1), got {self.restore_pole}")
+        need(self.restore_pole is None or self.noise_correction == 1.0,
+             "restore_pole sets how the noise is corrected; set noise_correction: 1")
         need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")
         if problems:
             # from_dict turns this into a ConfigError that names the config file.

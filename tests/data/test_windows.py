@@ -127,6 +127,45 @@ def test_correction_removes_that_share_of_the_last_noise(window, correction):
                                rtol=0, atol=1e-12)
 
 
+def test_restore_pole_zero_is_the_one_frame_return_of_full_correction(window):
+    """p = 0 answers every perturbation as noise_correction 1 (noise) and drift (velocity offset) already do."""
+    kw = dict(drift_std=1e-3, compression=0.0)
+    x0, a0 = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(11), 1.0, **kw)
+    x1, a1 = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(11), 1.0, **kw, restore_pole=0.0)
+    torch.testing.assert_close(x1, x0, rtol=0, atol=0)
+    torch.testing.assert_close(a1, a0, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("pole", [0.3, 0.5])
+def test_restore_pole_answers_the_last_two_errors_so_that_they_decay_as_its_power(window, pole):
+    x, a = noisy_inputs(window, 1e-3, torch.Generator().manual_seed(12), 1.0, drift_std=5e-4, restore_pole=pole)
+    true = window.positions
+    e_now, e_before = x[-1] - true[-2], x[-2] - true[-3]
+    k, d = (1 - pole) ** 2, 1 - pole**2
+    a_true = acceleration(true[-1], true[-2], true[-3])
+    torch.testing.assert_close(a, a_true - k * e_now - d * (e_now - e_before), rtol=0, atol=1e-12)
+    # A rollout that answers its own errors by this rule: e_{t+1} = 2 e_t - e_{t-1} - K e_t - D (e_t - e_{t-1}),
+    # a double pole at p, so the error after 20 frames is about 20 p^19 of the first.
+    e = [1.0, 1.0]
+    for _ in range(20):
+        e.append(2 * e[-1] - e[-2] - k * e[-1] - d * (e[-1] - e[-2]))
+    assert abs(e[-1]) < 25 * pole**19
+    # The one-frame return (p = 0) turns unstable once over-answered by 4/3; p = 0.5 still holds at twice the gain.
+    def grows(k_, d_, gain):
+        e = [1.0, 1.0]
+        for _ in range(200):
+            e.append(2 * e[-1] - e[-2] - gain * (k_ * e[-1] + d_ * (e[-1] - e[-2])))
+        return abs(e[-1]) > 1.0
+    assert grows(1.0, 1.0, 1.4) and not grows(0.25, 0.75, 2.0)
+
+
+def test_restore_pole_needs_full_correction(window):
+    with pytest.raises(ValueError, match="restore_pole must lie in"):
+        noisy_inputs(window, 1e-3, torch.Generator().manual_seed(0), 0.5, restore_pole=0.5)
+    with pytest.raises(ValueError, match="restore_pole must lie in"):
+        noisy_inputs(window, 1e-3, torch.Generator().manual_seed(0), 1.0, restore_pole=1.0)
+
+
 def test_drift_shifts_every_input_velocity_by_one_offset_and_keeps_the_target(window):
     x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(7), drift_std=1e-3)
     clean = window.positions[:-1]

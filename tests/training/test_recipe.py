@@ -238,3 +238,23 @@ def test_wall_intrusion_is_checked_and_trains_the_barrier_the_data_alone_never_r
         assert ck["config"]["wall_intrusion"] == depth
         moved[depth] = abs(float(ck["model"]["barrier"]) - start)
     assert moved[0.0] < 1e-7 and moved[1.5] > 1e-5, moved  # start: float32 rounding of softplus^-1(1)
+
+
+def test_restore_pole_is_checked_and_changes_what_the_intruded_windows_teach(tiny_dataset, tmp_path):
+    """restore_pole needs the full noise correction; with it, a run trains end to end and its targets differ from
+    the one-frame return's (same seed, same windows: different target statistics)."""
+    from fluidmanip.training.train_config import TrainConfig
+
+    with pytest.raises(ValueError, match="restore_pole sets how the noise is corrected"):
+        TrainConfig(train=("x",), restore_pole=0.5, noise_correction=0.0)
+    with pytest.raises(ValueError, match=r"restore_pole must lie in \[0, 1\)"):
+        TrainConfig(train=("x",), restore_pole=1.0, noise_correction=1.0)
+    spread = {}
+    for pole in (None, 0.5):
+        cfg = small_config(tiny_dataset, tmp_path / f"p{pole}", noise=0.05, noise_correction=1.0, restore_pole=pole,
+                           wall_intrusion=1.0, steps=2)
+        ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+        assert ck["config"]["restore_pole"] == pole
+        spread[pole] = ck["model"]["target.std"]
+    # The one-frame return answers the noise in full, so its targets spread wider than a decay at 0.5 per frame.
+    assert bool((spread[None] > spread[0.5]).all()), spread
