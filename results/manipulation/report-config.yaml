@@ -1,0 +1,3 @@
+which: manipulation
+root: results/manipulation
+figure_runs: '*-seed1-*'
