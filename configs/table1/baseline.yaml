@@ -1,8 +1,8 @@
 # Table 1 (results/small/), the node-based baselines GNS, MGN and MGN*: the training options of the shipped model's
 # recipe that are not part of the Full model's network or graph (gravity given to the integrator, position noise
 # of 0.05 spacings removed by the target, a per-window velocity drift, windows shifted into their walls), the same
-# size and the same budget as configs/table1/full.yaml: 4000 steps of batch 2 (8000 windows). About 70 minutes
-# alone on this 2-core CPU per model.
+# size and the same budget as configs/table1/full.yaml: 4000 steps of batch 2 (8000 windows). Measured here: GNS about
+# 2 s a step with the 2 cores shared by four to five jobs.
 #   fluidmanip train --config configs/table1/baseline.yaml --set model=gns      --set out=runs/table1/gns
 #   fluidmanip train --config configs/table1/baseline.yaml --set model=mgn      --set out=runs/table1/mgn
 #   fluidmanip train --config configs/table1/baseline.yaml --set model=mgn_star --set out=runs/table1/mgn_star

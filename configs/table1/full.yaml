@@ -1,7 +1,7 @@
 # Table 1 (results/small/), the Full and Ablated models: the shipped model's recipe (configs/demo.yaml: pair forces,
 # normal walls with a barrier, the kernel-weighted support memory, windows shifted into their walls) trained from
 # scratch in one run of 4000 steps of batch 2 (8000 windows), the same budget as every Table 1 model
-# (configs/table1/baseline.yaml). About 40 minutes alone on this 2-core CPU, 1 hour beside a second run.
+# (configs/table1/baseline.yaml). Measured here: 1 h 36 min with the 2 cores shared by four to five jobs (1.2 s a step).
 #   fluidmanip train --config configs/table1/full.yaml
 #   fluidmanip train --config configs/table1/full.yaml --set model=ablated --set out=runs/table1/ablated
 out: runs/table1/full
