@@ -8,6 +8,7 @@ accelerations of the liquid particles.
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -208,6 +209,18 @@ def sample_window(episodes: EpisodeSet, rng: np.random.Generator, max_unroll: in
 
 
 @torch.no_grad()
+@torch.no_grad()
+def update_average(average: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    """One step of the weights' exponential moving average: ``w_avg <- decay w_avg + (1 - decay) w``.
+
+    Buffers (the normalizers, fitted once before training) are copied, not averaged.
+    """
+    for a, w in zip(average.parameters(), model.parameters()):
+        a.lerp_(w, 1.0 - decay)
+    for a, w in zip(average.buffers(), model.buffers()):
+        a.copy_(w)
+
+
 def validate(model, valid: EpisodeSet, settings: GraphSettings, cfg: TrainConfig, device) -> dict:
     rng = np.random.default_rng(12345)
     gen = torch.Generator().manual_seed(12345)
@@ -244,6 +257,9 @@ def _check_resumable(path: Path, ckpt: dict, cfg: TrainConfig, model_args: dict,
         hint = f" (config keys that differ: {', '.join(names)})" if names else ""
         raise ConfigError(f"--resume: {path} was trained with {'; '.join(diffs[:4])}{hint}; resume with the run's own "
                           f"settings ({path.parent / 'config.yaml'}) or start a new run in another out")
+    if float(saved.get("ema", 0.0)) != cfg.ema or (cfg.ema and "trained" not in ckpt):
+        raise ConfigError(f"--resume: {path} was trained with ema {saved.get('ema', 0.0)} (now {cfg.ema}); the moving "
+                          "average cannot be switched within a run: resume with the run's own ema or start a new run")
     for key in ("optimizer", "step", "rng"):
         if key not in ckpt:
             raise ConfigError(f"--resume: {path} holds no {key!r} (a model-only checkpoint); start a new run in another out")
@@ -325,8 +341,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     rng = np.random.default_rng([cfg.seed, rank])
     gen = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
     step = 0
+    average = None  # the weights' moving average (cfg.ema), what checkpoints offer as "model"
     if ckpt is not None:
-        model.load_state_dict(ckpt["model"])
+        model.load_state_dict(ckpt["trained"] if cfg.ema else ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         _check_optimizer_state(optimizer, ckpt_path)
         step = int(ckpt["step"])
@@ -343,6 +360,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             copied, fresh = warm_start(model, cfg.init_from, cfg.model)
             if rank == 0 and progress:
                 print(f"init_from {cfg.init_from}: {copied} tensors copied, {fresh} fresh")
+    if cfg.ema:
+        average = copy.deepcopy(model)
+        if ckpt is not None:
+            average.load_state_dict(ckpt["model"])
+        average.requires_grad_(False)
     train_model = model
     if world > 1:
         for buf in model.buffers():  # every rank uses rank 0's statistics
@@ -367,7 +389,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         else:
             states = [mine]
         if rank == 0:
-            checkpoint.save(ckpt_path, model=model.state_dict(), optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
+            weights = {"model": model.state_dict()} if average is None else {"model": average.state_dict(), "trained": model.state_dict()}
+            checkpoint.save(ckpt_path, **weights, optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
                    variant=cfg.model, model_args=model_args, graph=asdict(settings), rng=states,
                    spacing=episodes.spacing)
 
@@ -384,6 +407,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if average is not None:
+            update_average(average, model, cfg.ema)
         step += 1
         if bar:
             bar.update()
@@ -392,7 +417,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             writer.add_scalar("train/loss", loss.item(), step)
             writer.add_scalar("train/lr", learning_rate(cfg, step), step)
         if valid is not None and cfg.valid_every and step % cfg.valid_every == 0 and rank == 0:
-            scores = validate(model, valid, settings, cfg, device)
+            scores = validate(model if average is None else average, valid, settings, cfg, device)
             for k, v in scores.items():
                 writer.add_scalar(f"valid/{k}", v, step)
         if step % cfg.checkpoint_every == 0 or step == last:

@@ -64,6 +64,7 @@ class TrainConfig:
     steps: int = 2000  # gradient steps (paper: 2M)
     lr_init: float = 1.0e-4  # learning rate at step 0
     lr_final: float = 1.0e-6  # learning rate at the last step (exponential decay between)
+    ema: float = 0.0  # decay per step of an exponential moving average of the weights, which checkpoints hand to rollouts, validation and warm starts (the trained weights are kept for --resume); 0: off, the last step's weights; 0.995 averages over about the last 200 steps, so what a checkpoint does depends less on its last few batches
     stats_samples: int = 100  # windows used for normalization statistics
     seed: int = 0  # sampling, noise and initialization seed
     log_every: int = 20  # steps between TensorBoard scalars
@@ -143,6 +144,7 @@ class TrainConfig:
         for name in ("noise", "drift", "acceleration_skip_clip", "lag_offset", "support_memory_clip"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
+        need(math.isfinite(self.ema) and 0.0 <= self.ema < 1.0, f"ema must lie in [0, 1) (0: off), got {self.ema}")
         number("compression", 0.0, strict=False, high=0.5)
         number("wall_intrusion", 0.0, strict=False, high=2.0)
         need(self.restore_pole is None or (math.isfinite(self.restore_pole) and 0.0 <= self.restore_pole < 1.0),
