@@ -351,20 +351,22 @@ def build_graph(
                  {k: [v.shape[0]] for k, v in nodes.items()})
 
 
-def liquid_head(x: torch.Tensor, gravity: torch.Tensor, radius: float, norm: float, chunk: int = 1024) -> torch.Tensor:
+def liquid_head(x: torch.Tensor, gravity: torch.Tensor, radius: float, norm: float) -> torch.Tensor:
     """``[N]`` the liquid above each particle of ``x`` ``[N, 3]`` (m), in lattice layers: the sum over particles j of
     ``(1 - r_perp^2 / radius^2)^2`` (their distance ``r_perp`` from i's vertical axis, against ``gravity`` ``[3]``)
     times a ramp from 0 at i's height to 1 half a radius above it, divided by ``norm``. Continuous in the
-    positions (the ramp, not a step), the same under translations and turns about the vertical."""
+    positions (the ramp, not a step), the same under translations and turns about the vertical.
+
+    Only the pairs within ``radius`` of each other's vertical axis count, so they are found by a radius search
+    on the positions projected onto the horizontal plane (a particle's column, not all N^2 pairs)."""
     up = -gravity / torch.linalg.norm(gravity)
-    out = x.new_zeros(x.shape[0])
-    for a in range(0, x.shape[0], chunk):
-        d = x[None, :, :] - x[a:a + chunk, None, :]  # [C, N, 3] offsets from i to j
-        dz = (d * up).sum(-1)
-        r2 = ((d * d).sum(-1) - dz * dz).clamp_min(0.0) / (radius * radius)
-        w = torch.clamp(1.0 - r2, min=0.0) ** 2 * torch.clamp(dz / (0.5 * radius), 0.0, 1.0)
-        out[a:a + chunk] = w.sum(1)
-    return out / norm
+    flat = x - (x * up).sum(-1, keepdim=True) * up
+    i, j = radius_pairs(flat, radius)  # self excluded: its ramp is 0
+    d = x[j] - x[i]
+    dz = (d * up).sum(-1)
+    r2 = ((d * d).sum(-1) - dz * dz).clamp_min(0.0) / (radius * radius)
+    w = torch.clamp(1.0 - r2, min=0.0) ** 2 * torch.clamp(dz / (0.5 * radius), 0.0, 1.0)
+    return x.new_zeros(x.shape[0]).index_add_(0, i, w) / norm
 
 
 def lattice_column(radius_spacings: float) -> float:

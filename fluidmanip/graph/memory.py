@@ -41,6 +41,35 @@ def _wall_forces(wall: torch.Tensor, wall_dir: torch.Tensor, wall_recv: torch.Te
     return wall_dir.new_zeros((n, 3)).index_add(0, wall_recv, wall[:, None] * wall_dir)
 
 
+def _normal_blocks(pair_dir: torch.Tensor, recv: torch.Tensor, send: torch.Tensor, wall_dir: torch.Tensor,
+                   wall_recv: torch.Tensor, ridge: float, n: int):
+    """``y -> (A A^T + ridge) y`` for ``y`` ``[n, 3]``, with the matrix assembled once: a 3 x 3 block per particle on
+    the diagonal (its pairs' and walls' ``d d^T``, plus the ridge) and one per neighbour off it (``-d d^T`` of both
+    directed edges between the two), the neighbours padded to the largest count."""
+    dev = pair_dir.device
+    outer = pair_dir[:, :, None] * pair_dir[:, None, :]  # [E, 3, 3]
+    diag = pair_dir.new_zeros((n, 3, 3)).index_add_(0, recv, outer).index_add_(0, send, outer)
+    diag = diag.index_add_(0, wall_recv, wall_dir[:, :, None] * wall_dir[:, None, :])
+    diag = diag + ridge * torch.eye(3, dtype=pair_dir.dtype, device=dev)
+    key = torch.cat([recv * n + send, send * n + recv])
+    pairs, inverse = torch.unique(key, sorted=True, return_inverse=True)
+    blocks = pair_dir.new_zeros((pairs.numel(), 3, 3)).index_add_(0, inverse, -torch.cat([outer, outer]))
+    row, col = pairs // n, pairs % n
+    counts = torch.bincount(row, minlength=n)
+    slot = torch.arange(pairs.numel(), device=dev) - (torch.cumsum(counts, 0) - counts)[row]
+    k = int(counts.max()) if pairs.numel() else 0
+    off = pair_dir.new_zeros((n, k, 3, 3))
+    off[row, slot] = blocks
+    cols = torch.zeros((n, k), dtype=torch.int64, device=dev)  # padding reads particle 0 through a zero block
+    cols[row, slot] = col
+    off = off.permute(0, 2, 1, 3).reshape(n, 3, 3 * k)  # [n, 3 (row a), k * 3 (neighbour, column b)]
+
+    def normal(y: torch.Tensor) -> torch.Tensor:
+        return (diag * y[:, None, :]).sum(-1) + (off * y[cols].reshape(n, 1, 3 * k)).sum(-1)
+
+    return normal
+
+
 def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
               wall_dir: torch.Tensor, wall_recv: torch.Tensor, ridge: float | None = None,
               iterations: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -58,6 +87,12 @@ def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send:
     def normal(y: torch.Tensor) -> torch.Tensor:
         pair, wall = _apply(y, pair_dir, recv, send, wall_dir, wall_recv)
         return _pair_forces(pair, pair_dir, recv, send, n) + _wall_forces(wall, wall_dir, wall_recv, n) + ridge * y
+
+    if not (torch.is_grad_enabled() and any(t.requires_grad for t in (b, pair_dir, wall_dir))):
+        # Nothing to differentiate (rollouts, and training, whose memory inputs are data): the normal matrix is
+        # assembled once as 3 x 3 blocks, so each iteration is one gather and one product instead of four
+        # scatters over the edges (about 3x faster; the same matrix, summed in another order).
+        normal = _normal_blocks(pair_dir, recv, send, wall_dir, wall_recv, ridge, n)
 
     # A fixed number of steps and no convergence test: graph building runs every rollout step and every training
     # window, and a test would read a scalar back from the device each step. The floors keep b = 0 (free fall) at

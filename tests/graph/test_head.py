@@ -45,7 +45,7 @@ def _head_by_hand(x, up, radius):
 def test_every_particles_head_is_the_sum_over_the_particles_above_it(rng):
     x = torch.tensor(rng.uniform(-2 * S, 2 * S, (40, 3)))
     x[0] = torch.tensor([0.0, 0.0, -2.5 * S], dtype=torch.float64)  # the first particle, under the others
-    got = liquid_head(x, DOWN, 1.5 * S, 2.0, chunk=16)  # several chunks, the first one included
+    got = liquid_head(x, DOWN, 1.5 * S, 2.0)
     np.testing.assert_allclose(got.numpy(), _head_by_hand(x, np.array([0.0, 0.0, 1.0]), 1.5 * S) / 2.0, atol=1e-12)
     assert got[0] > 1.0 and (got > 0).sum() > 20
 
@@ -66,8 +66,8 @@ def test_head_ignores_translation_and_turns_about_the_vertical_and_is_continuous
     torch.testing.assert_close(liquid_head(moved, DOWN, 1.5 * S, 2.0), h, atol=1e-9, rtol=0)
     nudged = liquid_head(x + torch.tensor(rng.normal(scale=1e-7, size=(216, 3))), DOWN, 1.5 * S, 2.0)
     assert (nudged - h).abs().max() < 1e-3
-    small = liquid_head(x[:50], DOWN, 1.5 * S, 2.0, chunk=7)
-    torch.testing.assert_close(small, liquid_head(x[:50], DOWN, 1.5 * S, 2.0), atol=1e-12, rtol=0)  # chunking changes nothing
+    # The column search finds every pair that counts: the same sums as all N^2 pairs by hand.
+    np.testing.assert_allclose(h.numpy(), _head_by_hand(x, np.array([0.0, 0.0, 1.0]), 1.5 * S) / 2.0, atol=1e-9)
 
 
 def test_the_graph_appends_the_head_and_needs_gravity():

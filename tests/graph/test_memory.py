@@ -48,6 +48,27 @@ def test_decompose_explains_pushes_in_its_range_and_the_pairs_cancel(rng):
     assert all(float(z.abs().max()) == 0.0 for z in zero)  # free fall: nothing to remember
 
 
+@pytest.mark.parametrize("pairs", [True, False])
+def test_assembled_blocks_give_the_pushes_of_the_differentiable_path(rng, pairs):
+    """Without gradients the normal matrix is assembled as 3 x 3 blocks: the same pushes as the edge-by-edge path
+    that gradients take, with a particle that has no pair, one with no wall, and no pairs at all. (A ridge that
+    conditions the system well: at the default ridge, 60 steps of conjugate gradients carry rounding differences
+    of either order of summation up to a per cent, in float32 and float64 alike.)"""
+    x = torch.tensor(rng.uniform(0, 4 * S, (40, 3)))
+    x[0] = torch.tensor([1.0, 1.0, 0.5 * S], dtype=torch.float64)  # far from the others: walls only
+    recv, send = radius_pairs(x, 1.6 * S) if pairs else (torch.zeros(0, dtype=torch.int64),) * 2
+    d = _unit(x[send] - x[recv]) * torch.tensor(rng.uniform(0.2, 1.0, (recv.numel(), 1)))  # smoothed columns
+    wall_recv = torch.nonzero(x[:, 2] < 1.2 * S).squeeze(1)
+    wall_dir = _unit(torch.tensor(rng.normal(size=(wall_recv.numel(), 3))) + torch.tensor([0.0, 0.0, 3.0]))
+    b = torch.tensor(rng.normal(size=(40, 3)))
+    with torch.no_grad():
+        fast = decompose(b, d, recv, send, wall_dir, wall_recv, ridge=0.5)
+    slow = decompose(b.requires_grad_(), d, recv, send, wall_dir, wall_recv, ridge=0.5)
+    assert slow[0].requires_grad and not fast[0].requires_grad
+    for f, s in zip(fast, slow):
+        torch.testing.assert_close(f, s.detach(), atol=1e-9, rtol=1e-9)
+
+
 def test_a_resting_particle_s_support_turns_with_its_wall():
     """One particle held by one wall whose normal turns by 0.2 rad over the frame: its memory is its whole last
     support along the turned normal, shrunk only by the ridge."""
