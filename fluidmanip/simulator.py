@@ -46,6 +46,7 @@ class GraphSettings:
     memory_clip: float = 0.0  # support_memory: the longest last a - g it reads (m / frame^2; 0: no limit)
     memory_lags: int = 1  # support_memory: the mean of the newest this many a - g is split
     memory_smooth: bool = False  # support_memory: pairs weighted by a kernel of their distance at t-1 and t, so the memory is continuous as pairs enter and leave (graph.memory.pair_weight)
+    wall_entry: bool = False  # a particle past the middle of a thin wall meets it at the face it entered through (graph.build.entry_points)
 
 
 def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes):
@@ -57,7 +58,7 @@ def make_graph(settings: GraphSettings, positions: torch.Tensor, poses: torch.Te
                        settings.surface_velocity, settings.invariant, settings.contact_growth, gravity_tensor(settings, positions),
                        settings.density_rest, settings.signed_walls, settings.floor_catch, settings.acceleration_lags,
                        settings.head_radius, settings.head_norm, settings.support_memory, settings.memory_clip,
-                       settings.memory_lags, settings.memory_smooth)
+                       settings.memory_lags, settings.memory_smooth, settings.wall_entry)
 
 
 def gravity_tensor(settings: GraphSettings, like: torch.Tensor) -> torch.Tensor | None:

@@ -81,7 +81,8 @@ class EpisodeSet:
 def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None = None,
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                  spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
-                 band: float = 0.0, restore_pole: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 band: float = 0.0, restore_pole: float | None = None,
+                 intrusion_ramp: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -117,6 +118,9 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     shift in every input frame, while the target still lands on the true next position. A liquid that sags into a
     wall in a rollout looks like this, its nearest layer at the surface or in the solid, closer than any window of
     the data: the model learns to push it back out in one frame, as the ground truth's collision step does.
+    ``intrusion_ramp`` R >= 1 builds the shift up over the last R frames instead (frame t-j shifted by ``max(0, 1 - j /
+    R)`` of it): the particle moves into the wall within the history, as a rollout's drifting particle does, so
+    its path shows the face it entered through (``GraphSettings.wall_entry``).
 
     ``restore_pole`` p in [0, 1) (None: the targets above): every perturbation of the inputs (noise, drift,
     compression, intrusion) is answered alike. With ``E_t``, ``E_{t-1}`` ``[N, 3]`` the inputs' errors at the last two
@@ -126,6 +130,8 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     unstable once the network over-answers by a third (a pole at -1 for a gain of 4/3), while p = 0.5 stands
     a gain up to 16/7. The noise's ``correction`` must then be 1 (p sets it).
     """
+    if intrusion_ramp < 0:
+        raise ValueError(f"intrusion_ramp must be at least 0 (0: the same shift in every frame), got {intrusion_ramp}")
     if restore_pole is not None and not (0.0 <= restore_pole < 1.0 and correction == 1.0):
         raise ValueError(f"restore_pole must lie in [0, 1) with correction 1, got {restore_pole} with {correction}")
     x = w.positions[:-1]
@@ -148,7 +154,12 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         j = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
         x = x + (0.5 * j * (j - 1))[:, None, None] * b
     if intrusion > 0:
-        x = x + wall_shift(x[-1], w.poses[-2], w.meshes, intrusion, spacing, band, generator)[None]
+        shift = wall_shift(x[-1], w.poses[-2], w.meshes, intrusion, spacing, band, generator)
+        if intrusion_ramp > 0:
+            back = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
+            x = x + torch.clamp(1.0 - back / intrusion_ramp, min=0.0)[:, None, None] * shift
+        else:
+            x = x + shift[None]
     if restore_pole is not None:
         k, d = (1.0 - restore_pole) ** 2, 1.0 - restore_pole ** 2
         e_now, e_before = x[-1] - x_true[-1], x[-2] - x_true[-2]

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from fluidmanip.geometry import torch_pose
-from fluidmanip.geometry.query import BodyMesh, closest_faces
+from fluidmanip.geometry.query import BodyMesh, closest_faces, crossing_faces
 from fluidmanip.graph.memory import support_memory as support_memory_of
 from fluidmanip.graph.neighbors import radius_pairs, warp_device
 
@@ -149,6 +149,45 @@ def surface_points(meshes: SceneMeshes, k: int, pose: torch.Tensor, p: torch.Ten
     return closest_on_feature(p, tri, uv)
 
 
+def entry_points(meshes: SceneMeshes, k: int, positions: torch.Tensor, poses: torch.Tensor, pose_geo: torch.Tensor,
+                 hit: torch.Tensor, c: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
+    """``[E, 3]`` the wall points of the liquid-object edges ``hit`` ``[E]`` of object ``k``: ``c`` (the nearest points,
+    world), except for a particle inside the solid whose body-relative path entered it through a front face, within
+    the history (``positions`` ``[H + 1, N, 3]`` at t-H .. t, ``poses`` ``[H + 1, Q, 7]`` at t-H+1 .. t+1; newest
+    crossing first), while its nearest face points the other way (their normals' dot product below 0): it is past
+    the middle of a thin wall. Its point is then its projection onto the plane of the entry face, posed at
+    ``pose_geo`` ``[7]`` (differentiable in the positions and the pose), so the way out is back the way it came.
+    The ground truth's continuous collision check knows that side the same way."""
+    sel = torch.nonzero(inside).squeeze(1)
+    h = positions.shape[0] - 1
+    if sel.numel() == 0 or h < 2:
+        return c
+    face = torch.full((sel.numel(),), -1, dtype=torch.int64, device=c.device)
+    for j in range(h - 1):  # the segment t-j-1 -> t-j, the body at its poses
+        todo = torch.nonzero(face < 0).squeeze(1)
+        if todo.numel() == 0:
+            break
+        idx = hit[sel[todo]]
+        found = crossing_faces(meshes.bodies[k], poses[-3 - j, k], poses[-2 - j, k], positions[-2 - j][idx], positions[-1 - j][idx])
+        face[todo] = torch.where(found >= 0, found, face[todo])
+    entered = torch.nonzero(face >= 0).squeeze(1)
+    if entered.numel() == 0:
+        return c
+    rows = sel[entered]
+    tri = torch_pose.apply(pose_geo, meshes.vertices[k][meshes.faces[k][face[entered]]])  # [M, 3, 3] world
+    n = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = n / torch.linalg.norm(n, dim=-1, keepdim=True).clamp_min(1e-20)  # the entry face's outward normal
+    p = positions[-1][hit[rows]]
+    behind = ((p - tri[:, 0]) * n).sum(-1)  # < 0: behind the entry face's plane
+    flipped = ((c[rows] - p) * n).sum(-1) < 0  # the nearest face's way out points away from the entry face
+    use = torch.nonzero(flipped & (behind < 0)).squeeze(1)
+    if use.numel() == 0:
+        return c
+    c = c.clone()
+    c[rows[use]] = p[use] - behind[use, None] * n[use]
+    return c
+
+
 def build_graph(
     positions: torch.Tensor,
     poses: torch.Tensor,
@@ -170,6 +209,7 @@ def build_graph(
     memory_clip: float = 0.0,
     memory_lags: int = 1,
     memory_smooth: bool = False,
+    wall_entry: bool = False,
 ) -> Graph:
     """The input graph of one scene at frame t.
 
@@ -219,6 +259,9 @@ def build_graph(
         memory_lags: the support memory reads the mean of the newest this many ``a - g`` (1 .. H - 1).
         memory_smooth: the support memory weights each pair by a kernel of its distance at t-1 and t
             (:func:`fluidmanip.graph.memory.pair_weight`), so it is continuous as pairs enter and leave ``r_liquid``.
+        wall_entry: a particle inside a mesh's solid whose nearest face looks away from the face it entered through
+            (within the history) meets the wall at that face instead (:func:`entry_points`): a wall thinner than a
+            particle's excursion otherwise shows a particle past its middle the way out on the far side.
     """
     dtype, device = positions.dtype, positions.device
     h = positions.shape[0] - 1
@@ -294,6 +337,8 @@ def build_graph(
         if hit.numel():
             c = surface_points(meshes, k, pose_geo[k], x[hit], face[hit], uv[hit])
             inside = torch.as_tensor(dist, device=device)[hit] < 0
+            if wall_entry:
+                c = entry_points(meshes, k, positions, poses, pose_geo[k], hit, c, inside)
             ol_recv.append(hit)
             ol_send.append(torch.full_like(hit, k))
             ol_feat.append(edge_features(k, hit, x[hit], c, inside))

@@ -76,7 +76,7 @@ def settings_for(cfg: TrainConfig, spacing: float, gravity_frame: tuple[float, f
                          head_norm=lattice_column(HEAD_RADIUS) if cfg.head_feature else 1.0,
                          support_memory=cfg.support_memory, memory_lags=cfg.support_memory_lags,
                          memory_clip=cfg.support_memory_clip * float(np.linalg.norm(gravity_frame)) if cfg.support_memory else 0.0,
-                         memory_smooth=cfg.support_memory_smooth, **graph)
+                         memory_smooth=cfg.support_memory_smooth, wall_entry=cfg.wall_entry, **graph)
 
 
 def model_args_for(cfg: TrainConfig, settings: GraphSettings) -> dict:
@@ -145,7 +145,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
                     generator: torch.Generator, noise_correction: float = 0.0,
                     drift_std: float = 0.0, compression: float = 0.0, spacing: float = 0.0,
                     lag_offset_std: float = 0.0, intrusion: float = 0.0,
-                    restore_pole: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    restore_pole: float | None = None, intrusion_ramp: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
     without gradient, so the loss step sees the model's own drift.
 
@@ -158,7 +158,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
 
     w = episodes.window(i, t)
     x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std, compression, spacing, lag_offset_std,
-                        intrusion, settings.r_object if intrusion > 0 else 0.0, restore_pole)
+                        intrusion, settings.r_object if intrusion > 0 else 0.0, restore_pole, intrusion_ramp)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
@@ -174,7 +174,7 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
                generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0,
                noise_correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
-               restore_pole: float | None = None) -> torch.Tensor:
+               restore_pole: float | None = None, intrusion_ramp: int = 0) -> torch.Tensor:
     """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
     or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
@@ -182,7 +182,8 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
         i, t = win[0], win[1]
         unroll = win[2] if len(win) > 2 else 0
         x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction,
-                                      drift_std, compression, spacing, lag_offset_std, intrusion, restore_pole)
+                                      drift_std, compression, spacing, lag_offset_std, intrusion, restore_pole,
+                                      intrusion_ramp)
         graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
         g = gravity_tensor(settings, a)
         targets.append(a if g is None else a - g)
@@ -354,7 +355,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
                         target_shift=settings.gravity, noise_correction=cfg.noise_correction,
                         drift_std=cfg.drift * episodes.spacing, compression=cfg.compression, spacing=episodes.spacing,
                         lag_offset_std=lag_offset_std, intrusion=cfg.wall_intrusion, band=settings.r_object,
-                        restore_pole=cfg.restore_pole)
+                        restore_pole=cfg.restore_pole, intrusion_ramp=cfg.intrusion_ramp)
         if cfg.init_from is not None:
             # After the fit: the normalizers the warm weights were trained with replace the fresh statistics.
             copied, fresh = warm_start(model, cfg.init_from, cfg.model)
@@ -403,7 +404,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
                    for _ in range(cfg.batch_size)]
         loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta,
                           cfg.noise_correction, cfg.drift * episodes.spacing, cfg.compression, episodes.spacing,
-                          lag_offset_std, cfg.wall_intrusion, cfg.restore_pole)
+                          lag_offset_std, cfg.wall_intrusion, cfg.restore_pole, cfg.intrusion_ramp)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

@@ -58,6 +58,8 @@ class TrainConfig:
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
     wall_intrusion: float = 0.0  # the deepest shift, in spacings, of a window's liquid towards its nearest wall within r_object (tapering to 0 at r_object's edge; one draw per window; the target still lands on the truth), so the model learns to push a liquid that sags into a wall back out
+    intrusion_ramp: int = 0  # wall_intrusion built up over the last this many input frames (frame t-j shifted by max(0, 1 - j / R) of it), so a particle moves into the wall within the history and its path shows the face it entered through (wall_entry); 0: the same shift in every frame
+    wall_entry: bool = False  # a particle inside a mesh's solid whose nearest face looks away from the face its path entered through (within the history) meets the wall at that face: a wall thinner than a particle's excursion (the jug's 2.5-3.5 mm) otherwise shows a particle past its middle the way out on the far side (needs signed_walls)
     restore_pole: float | None = None  # every input perturbation (noise, drift, compression, wall_intrusion) answered by a target that removes K E_t + D (E_t - E_{t-1}) of the last two frames' errors, K = (1 - p)^2, D = 1 - p^2, so a rollout's errors decay as p^t (data.windows.noisy_inputs); None: each perturbation's own target (noise_correction 1 is p = 0, one-frame return, unstable once the network over-answers by a third); needs noise_correction 1
     lag_offset: float = 0.0  # std (in g, per axis) of one acceleration offset per window added to the whole liquid's acceleration history, last position and velocity kept, target unchanged: a remembered support that nothing explains is not to be kept
     batch_size: int = 2  # windows (graphs) per gradient step (paper: 20)
@@ -151,6 +153,9 @@ class TrainConfig:
              f"restore_pole must lie in [0, 1), got {self.restore_pole}")
         need(self.restore_pole is None or self.noise_correction == 1.0,
              "restore_pole sets how the noise is corrected; set noise_correction: 1")
+        need(self.intrusion_ramp >= 0, f"intrusion_ramp must be at least 0, got {self.intrusion_ramp}")
+        need(not self.intrusion_ramp or self.wall_intrusion > 0, "intrusion_ramp builds up wall_intrusion; set wall_intrusion above 0")
+        need(not self.wall_entry or self.signed_walls, "wall_entry moves the signed walls' points; set signed_walls: true")
         need(self.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {self.loss!r}")
         if problems:
             # from_dict turns this into a ConfigError that names the config file.

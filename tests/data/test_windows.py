@@ -325,3 +325,32 @@ def test_wall_intrusion_moves_the_liquid_near_a_wall_into_it_and_the_target_brin
     assert len(set(deep)) == 12 and min(deep) < 0  # a new depth per window; some put the lowest particle in the solid
     with pytest.raises(ValueError, match="intrusion needs the particle spacing and the contact band"):
         noisy_inputs(w, 0.0, torch.Generator(), intrusion=1.0, spacing=spacing)
+
+
+def test_intrusion_ramp_moves_the_liquid_into_the_wall_within_the_history():
+    """``intrusion_ramp`` R: the same last-frame shift as without it, built up over the last R frames (frame t-j by
+    ``1 - j / R`` of it, the older frames as they were), the target still back on the truth (restore_pole's too)."""
+    import trimesh
+
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    spacing, band = 0.006, 0.0144
+    box = trimesh.creation.box([0.2, 0.2, 0.02])
+    meshes = SceneMeshes.from_arrays([(box.vertices - [0, 0, 0.01], box.faces)], [True], dtype=torch.float64)
+    column = torch.tensor([[0.0, 0.0, z] for z in (0.5, 1.5, 2.5)], dtype=torch.float64) * spacing
+    pos = column[None].expand(HISTORY + 2, -1, -1).clone()
+    poses = torch.tensor(np.tile(pose.make_pose([0, 0, 0.0], [0, 0, 0, 1.0]), (HISTORY + 1, 1, 1)))
+    w = Window(pos, poses, meshes)
+    kw = dict(intrusion=1.0, spacing=spacing, band=band)
+    flat, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), **kw)
+    ramp, a = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), intrusion_ramp=2, **kw)
+    full = flat[-1] - w.positions[-2]
+    weights = [float(((ramp[j] - w.positions[j]) * full).sum() / (full * full).sum()) for j in range(HISTORY + 1)]
+    np.testing.assert_allclose(weights, [0.0] * (HISTORY - 1) + [0.5, 1.0], atol=1e-12)
+    torch.testing.assert_close(next_position(ramp[-1], ramp[-2], a), w.positions[-1])
+    _, a_pole = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), intrusion_ramp=2, correction=1.0,
+                             restore_pole=0.0, **kw)
+    torch.testing.assert_close(next_position(ramp[-1], ramp[-2], a_pole), w.positions[-1])  # p = 0: the truth at once
+    with pytest.raises(ValueError, match="intrusion_ramp must be at least 0"):
+        noisy_inputs(w, 0.0, torch.Generator(), intrusion_ramp=-1, **kw)

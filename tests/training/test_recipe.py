@@ -258,3 +258,18 @@ def test_restore_pole_is_checked_and_changes_what_the_intruded_windows_teach(tin
         spread[pole] = ck["model"]["target.std"]
     # The one-frame return answers the noise in full, so its targets spread wider than a decay at 0.5 per frame.
     assert bool((spread[None] > spread[0.5]).all()), spread
+
+
+def test_intrusion_ramp_and_wall_entry_are_checked_and_reach_the_graphs(tiny_dataset, tmp_path):
+    from fluidmanip.training.train_config import TrainConfig
+
+    with pytest.raises(ValueError, match="intrusion_ramp builds up wall_intrusion"):
+        TrainConfig(train=("x",), intrusion_ramp=2)
+    with pytest.raises(ValueError, match="wall_entry moves the signed walls' points"):
+        TrainConfig(train=("x",), wall_entry=True)
+    cfg = small_config(tiny_dataset, tmp_path / "run", invariant_features=True, signed_walls=True, wall_entry=True,
+                       wall_intrusion=1.0, intrusion_ramp=2, steps=2)
+    ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+    assert ck["graph"]["wall_entry"] is True and ck["config"]["intrusion_ramp"] == 2
+    sim, _ = checkpoint.simulator_from_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    assert sim.settings.wall_entry
