@@ -1,6 +1,6 @@
 """A learned model under a recorded jug motion: does it keep the liquid in the jug until the truth pours?
 
-    python benchmarks/slow_tilt.py CHECKPOINT RUN_DIR [--at 60,100,160,200,260] [--projected] [--out S.json]
+    python benchmarks/slow_tilt.py CHECKPOINT RUN_DIR [--at 60,100,160,200,260] [--projected] [--paths] [--out S.json]
 
 ``RUN_DIR`` is the output of ``fluidmanip control pour`` (its ``report.json`` names the target and the layout seed,
 its ``controls.npz`` holds the jug poses flown and the ground truth's cup fill under them). The pour scene is set up
@@ -22,9 +22,36 @@ from pathlib import Path
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
-def replay(setup, jug_poses, at: list[int], truth_fill) -> list[dict]:
+def leak_paths(x, jug_poses, vertices, faces, frame: int) -> dict:
+    """How the liquid outside the jug at ``frame`` left it, from positions ``x`` ``[T, N, 3]`` (world) under
+    ``jug_poses`` ``[T, 7]``, the jug's body-frame mesh ``vertices`` ``[V, 3]`` / ``faces`` ``[F, 3]``: ``left`` (particles
+    outside its bounding box at ``frame``), ``through_solid`` (the share of those that were inside the jug's solid at
+    some frame before they first left the box), ``exit_height_mm`` (10th / 50th / 90th percentile of the body-frame
+    height where they left) and ``in_solid`` (the share of all particles inside the solid at ``frame``)."""
+    import numpy as np
+
+    from fluidmanip.geometry import pose as pose_math
+    from fluidmanip.geometry.query import BodyMesh, signed_distances
+
+    body = BodyMesh(np.asarray(vertices, np.float32), np.asarray(faces, np.int32))
+    lo, hi = np.min(vertices, 0), np.max(vertices, 0)
+    local = np.stack([pose_math.apply_inverse(np.asarray(jug_poses[t], np.float64)[None], np.asarray(x[t], np.float64))
+                      for t in range(frame + 1)])
+    solid = np.stack([signed_distances(body, local[t].astype(np.float32), 0.05) < 0 for t in range(frame + 1)])
+    in_box = np.all((local >= lo) & (local <= hi), axis=2)
+    left = np.nonzero(~in_box[frame])[0]
+    first = np.argmax(~in_box[:, left], axis=0)  # the first frame each was outside
+    through = [bool(solid[:f + 1, i].any()) for i, f in zip(left, first)]
+    heights = local[first, left, 2] * 1e3
+    return {"frame": frame, "left": int(len(left)), "through_solid": float(np.mean(through)) if len(left) else 0.0,
+            "exit_height_mm": [float(v) for v in np.percentile(heights, [10, 50, 90])] if len(left) else [],
+            "in_solid": float(solid[frame].mean())}
+
+
+def replay(setup, jug_poses, at: list[int], truth_fill, paths: bool = False):
     """Rows ``{"frame", "in_jug", "in_cup", "elsewhere", "truth_fill"}`` of the learned model of ``setup`` (a
-    :class:`fluidmanip.control.pour.PourSetup`) rolled out open loop under ``jug_poses`` ``[T, 7]``."""
+    :class:`fluidmanip.control.pour.PourSetup`) rolled out open loop under ``jug_poses`` ``[T, 7]``; with ``paths``,
+    also :func:`leak_paths` at the last frame of ``at``."""
     import numpy as np
 
     from fluidmanip.control.mpc import open_loop
@@ -51,6 +78,8 @@ def main(argv=None) -> int:
     ap.add_argument("run", type=Path, help="a `fluidmanip control pour` output folder")
     ap.add_argument("--at", default="60,100,160,200,260", help="comma-separated frames to report")
     ap.add_argument("--projected", action="store_true", help="roll out with the crossing projection")
+    ap.add_argument("--paths", action="store_true",
+                    help="how the liquid outside the jug at the last --at frame left it (through the solid or not)")
     ap.add_argument("--out", type=Path, default=None, help="JSON with every row")
     args = ap.parse_args(argv)
     try:
@@ -77,7 +106,8 @@ def main(argv=None) -> int:
     try:
         setup = setup_pour(args.checkpoint, report["target"], len(jug_poses) - 1, report.get("scene_seed", 0),
                            project_crossings=args.projected)
-        rows = replay(setup, jug_poses, at, controls["fill_ground_truth"])
+        rows = replay(setup, jug_poses, at, controls["fill_ground_truth"], paths=args.paths)
+        rows, paths = rows if args.paths else (rows, None)
     except (FluidmanipError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -86,11 +116,16 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['frame']} | {r['in_jug']:.3f} | {r['in_cup']:.3f} | {r['elsewhere']:.3f} | {r['truth_fill']:.3f} |")
+    if paths is not None:
+        h = paths["exit_height_mm"]
+        print(f"frame {paths['frame']}: {paths['left']} particles outside the jug, {paths['through_solid']:.0%} of them "
+              f"passed through its solid; left at heights {', '.join(f'{v:.0f}' for v in h) or '-'} mm (10/50/90 %); "
+              f"{paths['in_solid']:.1%} of the liquid is inside the solid")
     if args.out:
         from fluidmanip.files import write_text
 
         write_text(args.out, json.dumps({"checkpoint": str(args.checkpoint), "run": str(args.run),
-                                         "projected": args.projected, "rows": rows}, indent=1))
+                                         "projected": args.projected, "rows": rows, "paths": paths}, indent=1))
     return 0
 
 

@@ -43,3 +43,22 @@ def test_a_standing_jug_keeps_its_liquid_and_bad_input_is_refused(tmp_path, caps
     assert "must lie in 0 .. 7" in capsys.readouterr().err
     assert bench.main([str(ckpt), str(tmp_path / "nothing")]) == 2
     assert "control pour" in capsys.readouterr().err
+
+
+def test_leak_paths_tell_liquid_through_the_wall_from_liquid_over_the_rim():
+    """Three particles in an open box (cavity 92 mm wide and 100 mm deep, walls and bottom 4 mm): one climbs out over
+    the rim, one passes through the side wall (inside its solid for a frame), one stays."""
+    from fluidmanip.geometry import pose
+    from fluidmanip.groundtruth.validation import open_box
+
+    jug = open_box((0.092, 0.092, 0.1), 0.004)
+    x = np.zeros((4, 3, 3))
+    x[:, 0] = [[0.046, 0.046, 0.05], [0.046, 0.046, 0.09], [0.046, 0.046, 0.11], [0.046, 0.12, 0.12]]  # over the rim
+    x[:, 1] = [[0.08, 0.046, 0.03], [0.094, 0.046, 0.03], [0.10, 0.046, 0.03], [0.11, 0.046, 0.03]]  # through the wall
+    x[:, 2] = [0.046, 0.046, 0.02]
+    poses = np.repeat(pose.make_pose([0, 0, 0])[None], 4, 0)
+    p = _bench().leak_paths(x, poses, jug.vertices, jug.faces, 3)
+    assert p["left"] == 2 and p["through_solid"] == pytest.approx(0.5)
+    assert p["in_solid"] == 0.0
+    np.testing.assert_allclose(p["exit_height_mm"], [38.0, 70.0, 102.0], atol=1e-6)  # 30 and 110 mm
+    assert _bench().leak_paths(x, poses, jug.vertices, jug.faces, 1)["in_solid"] == pytest.approx(1 / 3)
