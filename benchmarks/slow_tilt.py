@@ -69,6 +69,8 @@ def replay(setup, jug_poses, at: list[int], truth_fill, paths: bool = False):
         in_cup = float(np.mean(setup.in_cup_fn(x[t])))
         rows.append({"frame": t, "in_jug": in_jug, "in_cup": in_cup, "elsewhere": 1.0 - in_jug - in_cup,
                      "truth_fill": float(truth_fill[t])})
+    if paths:
+        return rows, leak_paths(x, jug_poses, jug.vertices, jug.faces, max(at))
     return rows
 
 

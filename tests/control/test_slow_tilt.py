@@ -39,6 +39,10 @@ def test_a_standing_jug_keeps_its_liquid_and_bad_input_is_refused(tmp_path, caps
     assert rows[0]["in_jug"] == pytest.approx(1.0) and rows[0]["in_cup"] == 0.0
     assert rows[1]["in_jug"] > 0.98 and rows[1]["elsewhere"] < 0.02  # 7 frames of a standing jug
     assert "| 7 |" in capsys.readouterr().out
+    assert bench.main([str(ckpt), str(run), "--at", "0,7", "--paths", "--out", str(tmp_path / "p.json")]) == 0
+    paths = json.loads((tmp_path / "p.json").read_text())["paths"]
+    assert paths["frame"] == 7 and paths["left"] <= 0.02 * 1000 and 0.0 <= paths["in_solid"] < 0.05
+    assert "passed through its solid" in capsys.readouterr().out
     assert bench.main([str(ckpt), str(run), "--at", "0,9"]) == 2
     assert "must lie in 0 .. 7" in capsys.readouterr().err
     assert bench.main([str(ckpt), str(tmp_path / "nothing")]) == 2
