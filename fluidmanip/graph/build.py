@@ -302,7 +302,7 @@ def build_graph(
         obj_feat = torch.zeros((0, 6 * h + 2), dtype=dtype, device=device)
 
     ol_recv, ol_send, ol_feat, ol_inside = [], [], [], []
-    r_query = r_object + (float(reach.max()) if reach is not None and reach.numel() else 0.0)
+    r_query = r_object + (float(reach.detach().max()) if reach is not None and reach.numel() else 0.0)
     # Invariant features meet the particles (frame t) with the objects at t, so a uniform motion of
     # everything changes no distance; the objects' coming step is in the surface velocity.
     pose_geo = poses[-2] if invariant and poses.shape[0] > 1 else pose_now
