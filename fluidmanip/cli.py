@@ -255,6 +255,11 @@ def cmd_rollout(args) -> int:
         overrides = {"crossing_offset": 0.0}
     if args.floor_catch is not None:
         overrides["floor_catch"] = args.floor_catch
+    if args.wall_entry is not None:
+        if args.wall_entry and not ckpt["graph"].get("signed_walls"):
+            raise ConfigError(f"--wall-entry moves the signed walls' points, and {args.checkpoint} was trained without "
+                              "signed walls; drop --wall-entry")
+        overrides["wall_entry"] = args.wall_entry
     sim, ckpt = simulator_from_checkpoint(args.checkpoint, device, **overrides)
     out = rollout_file(sim, args.data, args.out, checkpoint=str(args.checkpoint), model_name=ckpt["variant"],
                        episodes=args.episodes, frames=args.frames, progress=not args.quiet, stop_nonfinite=True)

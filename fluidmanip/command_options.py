@@ -148,6 +148,10 @@ class RolloutOptions:
     floor_catch: bool | None = option(None, negatable=True,
                                       help="keep an edge from every particle below a floor's top face to the floor, "
                                            "whatever its depth (graph option floor_catch); default: as the checkpoint has it")
+    wall_entry: bool | None = option(None, negatable=True,
+                                     help="a particle past the middle of a thin wall meets it at the face it entered "
+                                          "through (graph option wall_entry; needs signed walls); default: as the "
+                                          "checkpoint has it")
     quiet: bool = option(False, help="no progress bar")
 
 

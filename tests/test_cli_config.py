@@ -114,6 +114,14 @@ def test_generate_rollout_evaluate_and_demo_write_their_resolved_config(tmp_path
                      "--quiet"]) == 0
     saved = yaml.safe_load(config_path(rollouts, "rollout", folder=False).read_text())
     assert saved["checkpoint"] == str(DEMO_CHECKPOINT) and saved["project_crossings"] is None
+    entry = tmp_path / "pour-entry.h5"
+    assert cli.main(["rollout", "--checkpoint", str(DEMO_CHECKPOINT), "--data", str(data), "--out", str(entry),
+                     "--wall-entry", "--quiet"]) == 0
+    assert yaml.safe_load(config_path(entry, "rollout", folder=False).read_text())["wall_entry"] is True
+    gns = DEMO_CHECKPOINT.parents[2] / "results" / "small" / "checkpoints" / "table1" / "gns.pt"
+    assert cli.main(["rollout", "--checkpoint", str(gns), "--data", str(data), "--out", str(tmp_path / "g.h5"),
+                     "--wall-entry", "--quiet"]) == 2
+    assert "trained without signed walls" in capsys.readouterr().err
     assert cli.main(["evaluate", str(rollouts), "--out", str(tmp_path / "report"), "--no-leaks"]) == 0
     saved = yaml.safe_load(config_path(tmp_path / "report" / rollouts.stem, "evaluate", folder=False).read_text())
     assert saved["rollouts"] == str(rollouts) and saved["no_leaks"] is True
