@@ -1,7 +1,7 @@
 # Recipe ablation, row "memory4-entry" (round 14): "memory4-pole-ema" with the walls met at the face a particle
 # entered through (wall_entry), intruded windows that move into the wall over the last two frames (intrusion_ramp 2)
 # and reach 1.0 spacings instead of 0.8: 96-97 % of the liquid a slowly tilting jug loses passes through the
-# jug's 2.5-3.5 mm solid (results/recipe/README.md, round 14).
+# jug's 3.5 mm solid (results/recipe/README.md, round 14).
 #   fluidmanip train --config configs/recipe/memory4-entry.yaml
 train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
 valid: data/rotation-test.h5

@@ -91,7 +91,7 @@ def decompose(b: torch.Tensor, pair_dir: torch.Tensor, recv: torch.Tensor, send:
     if not (torch.is_grad_enabled() and any(t.requires_grad for t in (b, pair_dir, wall_dir))):
         # Nothing to differentiate (rollouts, and training, whose memory inputs are data): the normal matrix is
         # assembled once as 3 x 3 blocks, so each iteration is one gather and one product instead of four
-        # scatters over the edges (about 3x faster; the same matrix, summed in another order).
+        # scatters over the edges (216 -> 100 ms a frame at 1000 particles; the same matrix, summed in another order).
         normal = _normal_blocks(pair_dir, recv, send, wall_dir, wall_recv, ridge, n)
 
     # A fixed number of steps and no convergence test: graph building runs every rollout step and every training

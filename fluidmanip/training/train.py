@@ -210,7 +210,6 @@ def sample_window(episodes: EpisodeSet, rng: np.random.Generator, max_unroll: in
 
 
 @torch.no_grad()
-@torch.no_grad()
 def update_average(average: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
     """One step of the weights' exponential moving average: ``w_avg <- decay w_avg + (1 - decay) w``.
 
@@ -222,6 +221,7 @@ def update_average(average: torch.nn.Module, model: torch.nn.Module, decay: floa
         a.copy_(w)
 
 
+@torch.no_grad()
 def validate(model, valid: EpisodeSet, settings: GraphSettings, cfg: TrainConfig, device) -> dict:
     rng = np.random.default_rng(12345)
     gen = torch.Generator().manual_seed(12345)
