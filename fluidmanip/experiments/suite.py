@@ -114,13 +114,15 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
 
 def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
     """Per (model, set): mean and std over episodes of the mean Chamfer (mm), its step-wise curve
-    (mean, median, median absolute deviation), and ms per step."""
+    (mean, median, median absolute deviation), ms per step, leaks at the last frame, and the share of the liquid
+    that crossed a mesh wall during the rollout (tunnelling), the ground truth's beside it."""
     out = {}
     for (model, name), path in rollouts.items():
         r = evaluate_file(path, leaks=True)
         curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
         med = np.median(curves, 0)
         leaks = [e["leak_fraction_predicted"] for e in r["episodes"]]
+        crossed = [e.get("crossed_fraction_predicted", np.nan) for e in r["episodes"]]
         out.setdefault(model, {})[name] = {
             "kind": r["kind"],
             "solver": r["solver"],
@@ -134,6 +136,11 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
             # per episode, in the test set's order (paired differences between models: reports.paired)
             "chamfer_mm_episodes": [float(e["chamfer_mm"]) for e in r["episodes"]],
             "leak_episodes": [float(x) for x in leaks],
+            # tunnelling: the share of the liquid whose body-relative path crossed a mesh wall at least once
+            "crossed_episodes": [float(x) for x in crossed],
+            "crossed_fraction_mean": float(np.mean(crossed)),
+            "crossed_fraction_ground_truth": float(np.mean([e.get("crossed_fraction_ground_truth", np.nan)
+                                                            for e in r["episodes"]])),
             "curves_episodes": np.round(curves, 2).tolist(),
             "poured_gap_max": float(np.max([e.get("poured_gap", np.nan) for e in r["episodes"]])),
             "density_gap_max": float(np.max([e["density_gap"] for e in r["episodes"]])),

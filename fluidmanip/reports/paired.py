@@ -47,16 +47,19 @@ def paired_rows(summary: dict, a: str, b: str, sets: list[str], groups: dict[str
                 seed: int = 0) -> list[dict]:
     """One row per set in ``sets`` (then per group of sets in ``groups``, pooled) that both models rolled out on
     the same number of episodes: mean Chamfer of each (mm), the mean paired difference ``a - b`` and its interval,
-    the episodes where ``a`` is closer, and the mean leak fractions at the last frame."""
+    the episodes where ``a`` is closer, the mean leak fractions at the last frame, and the mean shares of the liquid
+    that crossed a mesh wall during the rollout (tunnelling)."""
     per_set = {}
     for name in sets:
         ca, cb = _episodes(summary, a, name, "chamfer_mm_episodes"), _episodes(summary, b, name, "chamfer_mm_episodes")
         if ca is None or cb is None or len(ca) != len(cb) or len(ca) == 0:
             continue
-        la = _episodes(summary, a, name, "leak_episodes")
-        lb = _episodes(summary, b, name, "leak_episodes")
-        per_set[name] = (ca, cb, la if la is not None else np.full(len(ca), np.nan),
-                         lb if lb is not None else np.full(len(cb), np.nan))
+        extra = []
+        for key in ("leak_episodes", "crossed_episodes"):
+            for m, c in ((a, ca), (b, cb)):
+                v = _episodes(summary, m, name, key)
+                extra.append(v if v is not None and len(v) == len(c) else np.full(len(c), np.nan))
+        per_set[name] = (ca, cb, *extra)
     rows = []
     for label, members in [(n, [n]) for n in per_set] + list((groups or {}).items()):
         members = [m for m in members if m in per_set]
@@ -69,9 +72,17 @@ def paired_rows(summary: dict, a: str, b: str, sets: list[str], groups: dict[str
         rows.append({"set": label, "pooled": label not in per_set, "episodes": len(ca),
                      "a_mm": float(ca.mean()), "b_mm": float(cb.mean()), "diff_mm": float(mean),
                      "low_mm": float(low), "high_mm": float(high), "a_closer": int((ca < cb).sum()),
-                     "a_leak": float(np.nanmean(np.concatenate([per_set[m][2] for m in members]))),
-                     "b_leak": float(np.nanmean(np.concatenate([per_set[m][3] for m in members])))})
+                     "a_leak": _mean([per_set[m][2] for m in members]), "b_leak": _mean([per_set[m][3] for m in members]),
+                     "a_crossed": _mean([per_set[m][4] for m in members]),
+                     "b_crossed": _mean([per_set[m][5] for m in members])})
     return rows
+
+
+def _mean(parts: list[np.ndarray]) -> float:
+    """The mean of the finite values of ``parts``; nan when there are none (rows that predate a measure)."""
+    v = np.concatenate(parts)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
 
 
 def verdict(row: dict, a: str, b: str) -> str:
@@ -85,15 +96,16 @@ def verdict(row: dict, a: str, b: str) -> str:
 
 def paired_table(rows: list[dict], a: str, b: str) -> str:
     """Markdown: per set and pooled group, both means, the paired difference with its interval, the episodes
-    where ``a`` is closer, the leak fractions, and the verdict."""
+    where ``a`` is closer, the leak fractions, the shares that crossed a wall, and the verdict."""
     pct = int(round(100 * LEVEL))
     lines = [f"| set | episodes | {a} mm | {b} mm | {a} − {b} mm | {pct} % interval | {a} closer in | "
-             f"leaked {a} / {b} | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+             f"leaked {a} / {b} | crossed a wall {a} / {b} | verdict |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         name = f"**{r['set']}** (pooled)" if r["pooled"] else r["set"]
         lines.append(f"| {name} | {r['episodes']} | {r['a_mm']:.1f} | {r['b_mm']:.1f} | {r['diff_mm']:+.1f} | "
                      f"[{r['low_mm']:+.1f}, {r['high_mm']:+.1f}] | {r['a_closer']} of {r['episodes']} | "
-                     f"{100 * r['a_leak']:.1f} % / {100 * r['b_leak']:.1f} % | {verdict(r, a, b)} |")
+                     f"{100 * r['a_leak']:.1f} % / {100 * r['b_leak']:.1f} % | "
+                     f"{100 * r.get('a_crossed', np.nan):.1f} % / {100 * r.get('b_crossed', np.nan):.1f} % | {verdict(r, a, b)} |")
     return "\n".join(lines) + "\n"
 
 

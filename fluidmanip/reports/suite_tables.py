@@ -82,17 +82,21 @@ def table1(summary: dict, sets: list[str]) -> str:
 
 
 def physics_table(summary: dict, sets: list[str]) -> str:
-    """Markdown: per model and set, the mean Chamfer (mm) and the worst episode's leaks at the last frame,
+    """Markdown: per model and set, the mean Chamfer (mm), the worst episode's leaks at the last frame, the mean
+    share of the liquid that crossed a mesh wall at some step (tunnelling; the ground truth's in brackets),
     poured-fraction gap and density gap (the learned-physics limits: 8 mm, 1 %, 0.10, 10 %)."""
-    lines = ["| model | set | Chamfer mm | leaks (max) | poured gap (max) | density gap (max) |", "|---|---|---|---|---|---|"]
+    lines = ["| model | set | Chamfer mm | leaks (max) | crossed a wall (truth) | poured gap (max) | density gap (max) |",
+             "|---|---|---|---|---|---|---|"]
     for m in ordered(summary):
         rows = summary[m]
         for name in sets:
             if name not in rows:
                 continue
-            r = {"leak_fraction_max": np.nan, "poured_gap_max": np.nan, "density_gap_max": np.nan, **rows[name]}
+            r = {"leak_fraction_max": np.nan, "poured_gap_max": np.nan, "density_gap_max": np.nan,
+                 "crossed_fraction_mean": np.nan, "crossed_fraction_ground_truth": np.nan, **rows[name]}
             # Rows of results written before a measure existed show it as nan.
             lines.append(f"| {m} | {name} | {r['chamfer_mm_mean']:.1f} | {100 * r['leak_fraction_max']:.1f} % | "
+                         f"{100 * r['crossed_fraction_mean']:.1f} % ({100 * r['crossed_fraction_ground_truth']:.1f} %) | "
                          f"{r['poured_gap_max']:.2f} | {100 * r['density_gap_max']:.0f} % |")
     return "\n".join(lines) + "\n"
 

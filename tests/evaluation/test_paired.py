@@ -35,20 +35,22 @@ def test_per_frame_intervals_of_curves():
     assert np.allclose(high - low, (high - low)[0])  # the episodes differ by a constant at every frame
 
 
-def _summary(a_eps, b_eps, a_leaks=None):
+def _summary(a_eps, b_eps, a_leaks=None, b_crossed=None):
     rows = {}
     for model, eps in (("full", a_eps), ("gns", b_eps)):
         rows[model] = {name: {"chamfer_mm_episodes": list(v), "leak_episodes": [0.0] * len(v)} for name, v in eps.items()}
     if a_leaks:
         for name, v in a_leaks.items():
             rows["full"][name]["leak_episodes"] = list(v)
+    for name, v in (b_crossed or {}).items():
+        rows["gns"][name]["crossed_episodes"] = list(v)
     return rows
 
 
 def test_rows_verdicts_and_pooled_groups():
     a = {"S": [1.0, 2.0, 3.0, 4.0], "U": [5.0, 5.0, 9.0], "V": [1.0, 1.0]}
     b = {"S": [3.0, 4.1, 5.0, 6.2], "U": [5.0, 4.0, 9.5], "V": [0.0, 0.5]}
-    summary = _summary(a, b, a_leaks={"S": [0.02, 0.0, 0.0, 0.0]})
+    summary = _summary(a, b, a_leaks={"S": [0.02, 0.0, 0.0, 0.0]}, b_crossed={"S": [0.1, 0.3, 0.0, 0.0], "U": [0.5] * 3})
     rows = paired.paired_rows(summary, "full", "gns", ["S", "U", "V", "missing"], {"unseen": ["U", "V"], "one": ["S"]})
     by = {r["set"]: r for r in rows}
     assert list(by) == ["S", "U", "V", "unseen"]  # a one-set group repeats its set's row and is left out
@@ -59,7 +61,10 @@ def test_rows_verdicts_and_pooled_groups():
     assert by["unseen"]["pooled"] and by["unseen"]["episodes"] == 5
     assert by["unseen"]["diff_mm"] == pytest.approx(np.mean([0, 1, -0.5, 1, 0.5]))
     table = paired.paired_table(rows, "full", "gns")
-    assert "| S | 4 | 2.5 | 4.6 | -2.1 | [" in table and "| 4 of 4 | 0.5 % / 0.0 % | full closer |" in table
+    assert by["S"]["b_crossed"] == pytest.approx(0.1) and np.isnan(by["S"]["a_crossed"])
+    # V predates the measure: the pool averages the episodes that have it
+    assert by["unseen"]["b_crossed"] == pytest.approx(0.5)
+    assert "| S | 4 | 2.5 | 4.6 | -2.1 | [" in table and "| 4 of 4 | 0.5 % / 0.0 % | nan % / 10.0 % | full closer |" in table
     assert "| **unseen** (pooled) | 5 |" in table
 
 

@@ -48,6 +48,10 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert res["full"]["Rotation"]["kind"] == "learned" and res["static"]["Rotation"]["kind"] == "trivial"
     assert res["chaos_floor"]["Rotation"]["kind"] == "floor"
     assert len(res["full"]["Rotation"]["chamfer_mm_episodes"]) == len(res["full"]["Rotation"]["curves_episodes"]) == 1
+    row = res["full"]["Rotation"]
+    assert 0.0 <= row["crossed_fraction_mean"] <= 1.0 and len(row["crossed_episodes"]) == 1
+    assert row["crossed_fraction_ground_truth"] == 0.0  # the solver's particles never pass through a wall
+    assert "| crossed a wall (truth) |" in (tmp_path / "res" / "physics.md").read_text()
     paired_md = (tmp_path / "res" / "paired.md").read_text()  # full - gns per episode, both sets
     assert "| full − gns mm | 95 % interval |" in paired_md and "| Rotation | 1 |" in paired_md
     assert "| **all sets** (pooled) | 2 |" in paired_md and (tmp_path / "res" / "paired_curves.png").exists()
@@ -123,4 +127,20 @@ def test_rows_from_different_ground_truths_are_named():
     note = " ".join(ground_truth_note(merged))
     assert "full: test sets whose solver settings the results do not record" in note and "static: " in note
     assert "friction 0.5" in note and "Rows from different ground truths" in table1(merged, ["S"])
-    assert "| full | S | 1.0 | nan % | nan | nan % |" in physics_table(merged, ["S"])  # measures it predates
+    assert "| full | S | 1.0 | nan % | nan % (nan %) | nan | nan % |" in physics_table(merged, ["S"])  # measures it predates
+    merged["full"]["S"] = {**row, "crossed_fraction_mean": 0.125, "crossed_fraction_ground_truth": 0.0}
+    assert "| full | S | 1.0 | nan % | 12.5 % (0.0 %) | nan | nan % |" in physics_table(merged, ["S"])
+
+
+def test_summary_averages_the_tunnelling_share_over_episodes(monkeypatch, tmp_path):
+    from fluidmanip.experiments import suite
+
+    eps = [{"chamfer_mm": c, "chamfer_curve_mm": [c] * 8, "particles": 10, "leak_fraction_predicted": 0.0,
+            "crossed_fraction_predicted": x, "crossed_fraction_ground_truth": 0.0, "poured_gap": 0.1, "density_gap": 0.2}
+           for c, x in ((1.0, 0.25), (3.0, 0.05))]
+    monkeypatch.setattr(suite, "evaluate_file", lambda path, leaks: {
+        "kind": "learned", "solver": None, "chamfer_mm_mean": 2.0, "chamfer_mm_std": 1.0, "ms_per_step_mean": 1.0,
+        "episodes": eps})
+    row = suite.summarize({("full", "S"): tmp_path / "r.h5"})["full"]["S"]
+    assert row["crossed_episodes"] == [0.25, 0.05] and row["crossed_fraction_mean"] == pytest.approx(0.15)
+    assert row["crossed_fraction_ground_truth"] == 0.0
