@@ -1,0 +1,11 @@
+which: tunnelling
+project_crossings: false
+checkpoints: demo=fluidmanip/assets/demo_model.pt,full=results/small/checkpoints/full.pt,gns=results/small/checkpoints/gns.pt
+out: /work/t15/manip/tunnelling
+episodes: 1
+frames: 120
+speeds:
+- 1.0
+- 2.0
+- 4.0
+- 8.0
