@@ -8,6 +8,12 @@ against Torricelli, hydrostatic rest, the start of generated episodes and a spil
 Writes JSON (and the dam-break curve as PNG) and prints tables. Usage::
 
     python benchmarks/groundtruth.py [--frames 120] [--skip-speed] [--skip-validation] [--edge-rays 64]
+
+``--probe SETTING ...`` runs only the orifice (6 spacings) and the rest box for each solver setting, a comma-separated
+list of ``PBFParams`` fields (``substeps=24,iterations=1,xsph=0.05``; an empty string is the defaults), with the rest
+box's jitter split into walls, free surface and bulk, and the orifice's wall-clock time::
+
+    python benchmarks/groundtruth.py --probe "" substeps=8 substeps=8,xsph=0.05 substeps=24,iterations=1
 """
 
 from __future__ import annotations
@@ -129,6 +135,44 @@ def validate(out: Path, orifice_holes: list[int], edge_rays: int = 0) -> None:
     fig.savefig(out.with_name("dam_break.png"), dpi=110)
 
 
+def parse_setting(text: str) -> dict:
+    """``"substeps=24,xsph=0.05"`` -> ``{"substeps": 24, "xsph": 0.05}``, each value of its ``PBFParams`` field's type."""
+    from dataclasses import fields
+
+    kinds = {f.name: f.type for f in fields(PBFParams)}
+    out = {}
+    for item in filter(None, text.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or key not in kinds:
+            raise SystemExit(f"--probe: {item!r} is not FIELD=VALUE with a PBFParams field ({', '.join(kinds)})")
+        kind = str(kinds[key])
+        if kind not in ("bool", "int", "float"):
+            raise SystemExit(f"--probe: {key} is a {kind} field; only int, float and bool fields can be set here")
+        out[key] = (value.lower() in ("1", "true", "yes")) if kind == "bool" else int(value) if kind == "int" else float(value)
+    return out
+
+
+def probe(settings: list[str], out: Path) -> None:
+    from fluidmanip.groundtruth import validation
+
+    rows = []
+    for text in settings:
+        params = replace(PBFParams(), **parse_setting(text))
+        t0 = time.perf_counter()
+        o = validation.orifice(params, hole=6)
+        seconds = time.perf_counter() - t0
+        r = validation.rest(params)
+        rows.append({"setting": text or "defaults", "substeps": params.substeps, "iterations": params.iterations,
+                     "Cv": o["Cv"], "Cv_core": o["Cv_core"], "Cd": o["Cd"], "orifice_seconds": seconds,
+                     "density_mean": r["density_mean"], "jitter": r["jitter"], "jitter_walls": r["jitter_walls"],
+                     "jitter_surface": r["jitter_surface"], "jitter_bulk": r["jitter_bulk"]})
+    _write(out, {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "rows": rows})
+    print(f"{'setting':34s} {'Cv':>6s} {'core':>6s} {'Cd':>6s} {'orifice s':>9s} {'rest jitter':>11s} {'walls':>6s} {'surface':>7s} {'bulk':>6s}")
+    for r in rows:
+        print(f"{r['setting']:34s} {r['Cv']:6.3f} {r['Cv_core']:6.3f} {r['Cd']:6.3f} {r['orifice_seconds']:9.1f} "
+              f"{r['jitter']:11.2f} {r['jitter_walls']:6.2f} {r['jitter_surface']:7.2f} {r['jitter_bulk']:6.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120)
@@ -139,7 +183,12 @@ def main() -> None:
     ap.add_argument("--edge-rays", type=int, default=0, help="the solver's edge_rays (0: the tangent half-space wall density)")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-validation", action="store_true")
+    ap.add_argument("--probe", nargs="+", metavar="SETTING", help="only the orifice and rest figures of these solver settings")
+    ap.add_argument("--probe-out", type=Path, default=Path("benchmarks/results/groundtruth_probe.json"))
     args = ap.parse_args()
+    if args.probe:
+        probe(args.probe, args.probe_out)
+        return
     if not args.skip_validation:
         validate(args.validation_out, args.orifice_holes, args.edge_rays)
     if args.skip_speed:

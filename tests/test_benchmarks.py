@@ -66,6 +66,26 @@ def test_groundtruth_speed_benchmark(tmp_path, flag):
 
 
 @pytest.mark.slow
+def test_groundtruth_probe_compares_solver_settings(tmp_path):
+    out = tmp_path / "probe.json"
+    r = script("groundtruth.py", "--probe", "xsph=0.05,ccd=false", "--probe-out", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert [row["setting"] for row in rows] == ["xsph=0.05,ccd=false"]
+    for row in rows:
+        assert 0.5 < row["Cv"] < 1.1 and row["orifice_seconds"] > 0
+        assert all(row[k] > 0 for k in ("jitter_walls", "jitter_surface", "jitter_bulk"))
+    assert "rest jitter" in r.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--probe", "substeps=8,gravity=1",
+                          "--probe-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert bad.returncode != 0 and "gravity is a" in bad.stderr and "Traceback" not in bad.stderr
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--probe", "substep=8",
+                          "--probe-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert bad.returncode != 0 and "'substep=8' is not FIELD=VALUE" in bad.stderr and not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.slow
 def test_one_step_error_script(tiny_dataset, tmp_path):
     import numpy as np
 

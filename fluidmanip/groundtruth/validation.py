@@ -182,11 +182,15 @@ def _jitter(traj: np.ndarray, dt: float) -> np.ndarray:
 
 
 def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
-    """Liquid at hydrostatic rest in an open 9.2 cm box: bulk density and acceleration jitter."""
+    """Liquid at hydrostatic rest in an open 9.2 cm box: bulk density and acceleration jitter, the jitter also split
+    by where the particles sit at the first frame (RMS over frames and particles, m/s^2): ``jitter_walls`` within
+    one spacing of the box's bottom or sides, ``jitter_surface`` within one spacing of the liquid's top, and
+    ``jitter_bulk`` the rest; it tells noise made at the walls from noise made inside the liquid."""
     from fluidmanip.geometry.query import BodyMesh
     from fluidmanip.scenes.seeding import seed_liquid
 
-    box = open_box((0.092, 0.092, 0.1), 0.004)
+    inner = 0.092
+    box = open_box((inner, inner, 0.1), 0.004)
     body = BodyMesh.from_trimesh(box)
     poses = _still(frames + 1, 1)
     pts = seed_liquid([body], poses[0], 0, particles, params.spacing, params.rest_separation)
@@ -201,8 +205,20 @@ def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
         d = solver.densities()
         dens.append(d[solver.counts.numpy() >= 28])
     d = np.concatenate(dens)
+    x = np.asarray(traj, np.float64)
+    acc2 = np.sum(((x[2:] - 2 * x[1:-1] + x[:-2]) / scene.dt**2) ** 2, -1)  # [T - 2, N]
+    s = params.spacing
+    x0 = x[0]
+    walls = (x0[:, 2] < s) | (np.min(np.stack([x0[:, 0], inner - x0[:, 0], x0[:, 1], inner - x0[:, 1]]), 0) < s)
+    surface = ~walls & (x0[:, 2] > x0[:, 2].max() - s)
+    bulk = ~walls & ~surface
+
+    def rms(mask: np.ndarray) -> float:
+        return float(np.sqrt(acc2[:, mask].mean())) if mask.any() else float("nan")
+
     return {"particles": particles, "density_mean": float(d.mean()), "density_p99": float(np.percentile(d, 99)),
-            "jitter": float(_jitter(np.asarray(traj), scene.dt).mean())}
+            "jitter": float(_jitter(x, scene.dt).mean()), "jitter_walls": rms(walls), "jitter_surface": rms(surface),
+            "jitter_bulk": rms(bulk)}
 
 
 def episode_start(params: PBFParams, family: str = "rotation", episodes: tuple[int, ...] = (0, 1), frames: int = 60,

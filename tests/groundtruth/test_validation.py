@@ -34,6 +34,10 @@ def test_floor_film_stops_as_a_puddle_only_with_contact_line_pinning():
 
 @pytest.mark.slow
 def test_rest_reports_density_and_jitter():
-    r = validation_checks.rest(PBFParams(), particles=600, frames=10)
+    r = validation_checks.rest(PBFParams(), particles=1200, frames=10)  # five layers: a bulk between walls and top
     assert 0.98 < r["density_mean"] < 1.03 and r["density_p99"] > r["density_mean"]
     assert 0.0 < r["jitter"] < 1.0
+    parts = [r["jitter_walls"], r["jitter_surface"], r["jitter_bulk"]]
+    assert all(0.0 < v < 2.0 for v in parts)  # every region holds particles
+    # RMS over the regions brackets the mean of the per-frame RMS values
+    assert min(parts) <= 1.05 * r["jitter"] and max(parts) >= 0.95 * r["jitter"]
