@@ -135,21 +135,26 @@ def validate(out: Path, orifice_holes: list[int], edge_rays: int = 0) -> None:
     fig.savefig(out.with_name("dam_break.png"), dpi=110)
 
 
-def parse_setting(text: str) -> dict:
-    """``"substeps=24,xsph=0.05"`` -> ``{"substeps": 24, "xsph": 0.05}``, each value of its ``PBFParams`` field's type."""
+def parse_setting(text: str) -> PBFParams:
+    """``"substeps=24,xsph=0.05"`` -> the default ``PBFParams`` with those fields replaced; values are read and
+    checked as the configs' are (:mod:`fluidmanip.typed_config`), and bad input exits with one line."""
     from dataclasses import fields
 
-    kinds = {f.name: f.type for f in fields(PBFParams)}
-    out = {}
-    for item in filter(None, text.split(",")):
-        key, sep, value = item.partition("=")
+    from fluidmanip.errors import ConfigError
+    from fluidmanip.typed_config import from_dict, parse_overrides
+
+    kinds = {f.name: str(f.type) for f in fields(PBFParams)}
+    items = [item for item in text.split(",") if item]
+    for item in items:
+        key, sep, _ = item.partition("=")
         if not sep or key not in kinds:
             raise SystemExit(f"--probe: {item!r} is not FIELD=VALUE with a PBFParams field ({', '.join(kinds)})")
-        kind = str(kinds[key])
-        if kind not in ("bool", "int", "float"):
-            raise SystemExit(f"--probe: {key} is a {kind} field; only int, float and bool fields can be set here")
-        out[key] = (value.lower() in ("1", "true", "yes")) if kind == "bool" else int(value) if kind == "int" else float(value)
-    return out
+        if kinds[key] not in ("bool", "int", "float"):
+            raise SystemExit(f"--probe: {key} is a {kinds[key]} field; only int, float and bool fields can be set here")
+    try:
+        return from_dict(PBFParams, parse_overrides(items), where="--probe")
+    except ConfigError as exc:
+        raise SystemExit(str(exc)) from None
 
 
 def probe(settings: list[str], out: Path) -> None:
@@ -157,7 +162,7 @@ def probe(settings: list[str], out: Path) -> None:
 
     rows = []
     for text in settings:
-        params = replace(PBFParams(), **parse_setting(text))
+        params = parse_setting(text)
         t0 = time.perf_counter()
         o = validation.orifice(params, hole=6)
         seconds = time.perf_counter() - t0

@@ -75,14 +75,15 @@ def test_groundtruth_probe_compares_solver_settings(tmp_path):
         assert 0.5 < row["Cv"] < 1.1 and row["orifice_seconds"] > 0
         assert all(row[k] > 0 for k in ("jitter_walls", "jitter_surface", "jitter_bulk"))
     assert "rest jitter" in r.stdout
-    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--probe", "substeps=8,gravity=1",
-                          "--probe-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    assert bad.returncode != 0 and "gravity is a" in bad.stderr and "Traceback" not in bad.stderr
-    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--probe", "substep=8",
-                          "--probe-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    assert bad.returncode != 0 and "'substep=8' is not FIELD=VALUE" in bad.stderr and not (tmp_path / "x.json").exists()
+    def bad(setting):
+        return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--probe", setting,
+                               "--probe-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
+                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+    r = bad("substeps=8,gravity=1")
+    assert r.returncode != 0 and "gravity is a" in r.stderr and "Traceback" not in r.stderr
+    r = bad("substep=8")
+    assert r.returncode != 0 and "'substep=8' is not FIELD=VALUE" in r.stderr and not (tmp_path / "x.json").exists()
 
 
 @pytest.mark.slow

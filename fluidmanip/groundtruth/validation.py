@@ -217,7 +217,7 @@ def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
         return float(np.sqrt(acc2[:, mask].mean())) if mask.any() else float("nan")
 
     return {"particles": particles, "density_mean": float(d.mean()), "density_p99": float(np.percentile(d, 99)),
-            "jitter": float(_jitter(x, scene.dt).mean()), "jitter_walls": rms(walls), "jitter_surface": rms(surface),
+            "jitter": float(np.sqrt(acc2.mean(1)).mean()), "jitter_walls": rms(walls), "jitter_surface": rms(surface),
             "jitter_bulk": rms(bulk)}
 
 

@@ -105,7 +105,7 @@ def paired_table(rows: list[dict], a: str, b: str) -> str:
         lines.append(f"| {name} | {r['episodes']} | {r['a_mm']:.1f} | {r['b_mm']:.1f} | {r['diff_mm']:+.1f} | "
                      f"[{r['low_mm']:+.1f}, {r['high_mm']:+.1f}] | {r['a_closer']} of {r['episodes']} | "
                      f"{100 * r['a_leak']:.1f} % / {100 * r['b_leak']:.1f} % | "
-                     f"{100 * r.get('a_crossed', np.nan):.1f} % / {100 * r.get('b_crossed', np.nan):.1f} % | {verdict(r, a, b)} |")
+                     f"{100 * r['a_crossed']:.1f} % / {100 * r['b_crossed']:.1f} % | {verdict(r, a, b)} |")
     return "\n".join(lines) + "\n"
 
 
