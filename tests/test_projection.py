@@ -195,3 +195,42 @@ def test_a_floor_and_a_wall_are_both_checked_and_counted():
                                       [False, False], planes=[False, True], dtype=torch.float64)
     again, n = project_crossings(x0, x1, poses, poses, swapped, 0.001)
     assert n == 2 and torch.allclose(again, fixed, atol=1e-12)
+
+
+def _cup():
+    """An open box: cavity x, y, z in [0, 0.1], side walls and bottom 4 mm thick."""
+    from fluidmanip.groundtruth.validation import open_box
+
+    box = open_box((0.1, 0.1, 0.1), 0.004)
+    return SceneMeshes.from_arrays([(box.vertices, box.faces)], [False], dtype=torch.float64)
+
+
+def test_a_concave_corner_is_put_back_inside_the_cup():
+    """A particle 4 mm above the cup's inner bottom and 5 mm from its side wall moves 7 mm out and 5 mm down: it
+    meets the side wall first. Moved back in front of the side wall alone it would sit 1 mm under the inner bottom,
+    crossing that; the second pass puts it above the bottom too, and the new path crosses nothing."""
+    from fluidmanip.geometry.query import crossing_faces
+
+    meshes = _cup()
+    pose = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
+    x0 = torch.tensor([[0.095, 0.05, 0.004]], dtype=torch.float64)
+    x1 = torch.tensor([[0.102, 0.05, -0.001]], dtype=torch.float64)
+    one, n1 = project_crossings(x0, x1, pose, pose, meshes, 0.003, passes=1)
+    fixed, n = project_crossings(x0, x1, pose, pose, meshes, 0.003)
+    assert n == 1 and n1 == 1
+    np.testing.assert_allclose(fixed[0].numpy(), [0.097, 0.05, 0.003], atol=1e-9)
+    assert int(crossing_faces(meshes.bodies[0], pose[0], pose[0], x0, fixed)[0]) < 0
+    # With a single pass the corrected path would still cross the bottom: the particle is carried with the cup.
+    np.testing.assert_allclose(one[0].numpy(), x0[0].numpy(), atol=1e-12)
+
+
+def test_a_moving_cup_carries_what_still_crosses_after_the_last_pass():
+    """The same corner on a cup that moves 1 cm along y: with one pass the survivor keeps its place in the cup's
+    frame (it moves with the cup), so its body-relative path has no length and crosses nothing."""
+    meshes = _cup()
+    pose0 = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
+    pose1 = torch.tensor(pose_math.make_pose([0, 0.01, 0]))[None]
+    x0 = torch.tensor([[0.095, 0.05, 0.004]], dtype=torch.float64)
+    x1 = torch.tensor([[0.102, 0.06, -0.001]], dtype=torch.float64)
+    one, _ = project_crossings(x0, x1, pose0, pose1, meshes, 0.003, passes=1)
+    np.testing.assert_allclose(one[0].numpy(), [0.095, 0.06, 0.004], atol=1e-12)
