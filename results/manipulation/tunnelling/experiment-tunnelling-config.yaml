@@ -1,7 +1,7 @@
 which: tunnelling
 project_crossings: false
 checkpoints: demo=fluidmanip/assets/demo_model.pt,full=results/small/checkpoints/full.pt,gns=results/small/checkpoints/gns.pt
-out: /work/t15/manip/tunnelling
+out: results/manipulation/tunnelling
 episodes: 1
 frames: 120
 speeds:
