@@ -3,7 +3,10 @@
 Stages pass files: test sets are episode files (generated when missing), every model's rollout on
 every set is a rollout file under ``OUT/rollouts/``, and the tables and figures
 (:mod:`fluidmanip.reports.suite_tables`, :mod:`fluidmanip.reports.suite_figures`) are computed from those
-files alone, so a rerun only redoes what is missing. Beside the models, every set gets the
+files alone, so a rerun only redoes what is missing. Each (model, set)'s row of the tables is kept beside its
+rollout file as ``<name>.row.json`` (a few kB, committed with the results, where the rollout files are not): a
+row whose rollout file is gone is used as it is, so a suite that takes longer than a machine keeps its files can
+go on from the rows alone. Beside the models, every set gets the
 references' rollout files (:mod:`fluidmanip.trivial.registry`: the trivial predictors static, carried
 and ballistic, and the chaos floor); Table 1 shows them and names, in words, a learned value that loses
 to a trivial one.
@@ -98,7 +101,7 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
         sim = None
         for name, data in sets.items():
             path = out / "rollouts" / f"{model}-{name}.h5"
-            if not path.exists():
+            if not path.exists() and not has_row(path, episodes):
                 if sim is None:
                     over = {"crossing_offset": default_offset(load(ckpt).get("spacing", 0.006))} if project_crossings else {}
                     sim, _ = simulator_from_checkpoint(ckpt, device, **over)
@@ -107,17 +110,46 @@ def run_rollouts(checkpoints: dict[str, Path], sets: dict[str, Path], out: Path,
             paths[(model, name)] = path
     for name, data in sets.items():
         refs = reference_rollouts(data, Path(references_dir or out / "rollouts"), name, frames=frames, device=device,
-                                  episodes=None if episodes is None else list(range(episodes)))
+                                  episodes=None if episodes is None else list(range(episodes)),
+                                  cached=lambda p: has_row(p, episodes))
         paths.update({(ref, name): p for ref, p in refs.items()})
     return paths
+
+
+def row_path(rollout: Path) -> Path:
+    """Where the table row of the rollout file ``rollout`` is kept: beside it, ``<stem>.row.json``."""
+    rollout = Path(rollout)
+    return rollout.with_name(rollout.stem + ".row.json")
+
+
+def has_row(rollout: Path, episodes: int | None = None) -> bool:
+    """Whether a kept row stands for ``rollout`` (with ``episodes``, only a row of that many episodes)."""
+    p = row_path(rollout)
+    if not p.is_file():
+        return False
+    try:
+        row = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return False
+    return episodes is None or row.get("episodes") == episodes
 
 
 def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
     """Per (model, set): mean and std over episodes of the mean Chamfer (mm), its step-wise curve
     (mean, median, median absolute deviation), ms per step, leaks at the last frame, and the share of the liquid
-    that crossed a mesh wall during the rollout (tunnelling), the ground truth's beside it."""
+    that crossed a mesh wall during the rollout (tunnelling), the ground truth's beside it.
+
+    Each row is written to :func:`row_path`; a kept row is used instead of its rollout file when that file is
+    gone or older than the row (a rollout file written after its row is evaluated again)."""
     out = {}
     for (model, name), path in rollouts.items():
+        path, kept = Path(path), row_path(path)
+        if kept.is_file() and (not path.exists() or path.stat().st_mtime <= kept.stat().st_mtime):
+            out.setdefault(model, {})[name] = json.loads(kept.read_text())
+            continue
+        if not path.exists():
+            raise ConfigError(f"no rollout file {path} and no kept row {kept}: rerun the suite without "
+                              "--references-only to roll it out")
         r = evaluate_file(path, leaks=True)
         curves = np.array([e["chamfer_curve_mm"] for e in r["episodes"]])
         med = np.median(curves, 0)
@@ -149,6 +181,7 @@ def summarize(rollouts: dict[tuple[str, str], Path]) -> dict:
             "curve_mad": np.median(np.abs(curves - med), 0).tolist(),
             "rollouts": str(path),
         }
+        write_json(kept, out[model][name])
     return out
 
 
@@ -182,7 +215,8 @@ def write_suite_report(summary: dict, rollouts: dict, out: Path, objects=TABLE3_
             written.append(fig)
     # Pictures show the ground truth and the learned models; the references' numbers are in the tables.
     k = kinds(summary)
-    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is comparison.LEARNED}
+    # A model whose rollout file is gone (its row kept) is left out of the pictures.
+    rollouts = {key: p for key, p in rollouts.items() if k.get(key[0]) is comparison.LEARNED and Path(p).exists()}
     for name in SNAPSHOT_SETS.get(suite, ()):
         if name in sets:
             stem = name.lower().replace('-', '_')

@@ -87,12 +87,14 @@ def check_model_names(names) -> None:
 
 def reference_rollouts(data: str | Path, out_dir: str | Path, stem: str, frames: int | None = None,
                        episodes: list[int] | None = None, device: str = "cpu", teacher_forced: bool = False,
-                       names: list[str] | None = None, keep: bool = True) -> dict[str, Path]:
+                       names: list[str] | None = None, keep: bool = True,
+                       cached: Callable[[Path], bool] | None = None) -> dict[str, Path]:
     """Rollout files ``out_dir/<name>-<stem>.h5`` of the references (all, or ``names``) on episodes of ``data``.
 
     With ``keep`` an existing file is kept (as a suite keeps its models' rollouts: a rerun redoes only what is
     missing); without, every file is rewritten (as the experiments redo theirs). ``teacher_forced`` writes
-    one-step predictions and skips references that cannot make them (the chaos floor).
+    one-step predictions and skips references that cannot make them (the chaos floor). With ``keep``, a missing
+    file for which ``cached(path)`` is true is not written either (a suite that kept its table row instead).
     """
     unknown = [n for n in names or [] if n not in REFERENCES]
     if unknown:
@@ -102,7 +104,7 @@ def reference_rollouts(data: str | Path, out_dir: str | Path, stem: str, frames:
         if (names is not None and name not in names) or (teacher_forced and not ref.teacher_forced):
             continue
         path = Path(out_dir) / f"{name}-{stem}.h5"
-        if not (keep and path.exists()):
+        if not (keep and (path.exists() or (cached is not None and cached(path)))):
             ref.write(Path(data), path, frames, episodes, device, teacher_forced)
         out[name] = path
     return out

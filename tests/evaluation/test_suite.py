@@ -141,6 +141,64 @@ def test_summary_averages_the_tunnelling_share_over_episodes(monkeypatch, tmp_pa
     monkeypatch.setattr(suite, "evaluate_file", lambda path, leaks: {
         "kind": "learned", "solver": None, "chamfer_mm_mean": 2.0, "chamfer_mm_std": 1.0, "ms_per_step_mean": 1.0,
         "episodes": eps})
+    (tmp_path / "r.h5").write_bytes(b"")
     row = suite.summarize({("full", "S"): tmp_path / "r.h5"})["full"]["S"]
     assert row["crossed_episodes"] == [0.25, 0.05] and row["crossed_fraction_mean"] == pytest.approx(0.15)
     assert row["crossed_fraction_ground_truth"] == 0.0
+
+
+def test_a_kept_row_stands_for_a_rollout_file_that_is_gone(monkeypatch, tmp_path):
+    """A suite longer than a machine keeps its files goes on from the rows committed beside the rollouts."""
+    import os
+
+    from fluidmanip.errors import ConfigError
+    from fluidmanip.experiments import suite
+
+    calls = []
+
+    def fake_evaluate(path, leaks):
+        calls.append(path)
+        c = float(len(calls))  # a new value on every evaluation
+        ep = {"chamfer_mm": c, "chamfer_curve_mm": [c] * 8, "particles": 10, "leak_fraction_predicted": 0.0,
+              "crossed_fraction_predicted": 0.1, "crossed_fraction_ground_truth": 0.0, "poured_gap": 0.1,
+              "density_gap": 0.2}
+        return {"kind": "learned", "solver": None, "chamfer_mm_mean": c, "chamfer_mm_std": 0.0,
+                "ms_per_step_mean": 1.0, "episodes": [ep, ep]}
+
+    monkeypatch.setattr(suite, "evaluate_file", fake_evaluate)
+    rollout = tmp_path / "rollouts" / "full-S.h5"
+    rollout.parent.mkdir()
+    rollout.write_bytes(b"")
+    key = ("full", "S")
+    first = suite.summarize({key: rollout})["full"]["S"]
+    kept = tmp_path / "rollouts" / "full-S.row.json"
+    assert suite.row_path(rollout) == kept and json.loads(kept.read_text()) == first
+    assert suite.has_row(rollout) and suite.has_row(rollout, 2) and not suite.has_row(rollout, 6)
+    assert suite.summarize({key: rollout})["full"]["S"] == first and len(calls) == 1  # the row, not the file
+    rollout.unlink()
+    assert suite.summarize({key: rollout})["full"]["S"] == first and len(calls) == 1
+    rollout.write_bytes(b"")  # rolled out again after its row: evaluated again
+    t = kept.stat().st_mtime
+    os.utime(rollout, (t + 10, t + 10))
+    assert suite.summarize({key: rollout})["full"]["S"]["chamfer_mm_mean"] == 2.0 and len(calls) == 2
+    with pytest.raises(ConfigError, match="no rollout file .*other-S.h5 and no kept row"):
+        suite.summarize({("other", "S"): tmp_path / "rollouts" / "other-S.h5"})
+
+
+@pytest.mark.slow
+def test_suite_rolls_out_only_what_has_no_kept_row(tiny_dataset, tmp_path):
+    from fluidmanip.experiments.suite import run_rollouts, summarize
+
+    cfg = TrainConfig(train=(str(tiny_dataset),), out=str(tmp_path / "m"), latent=8, processor_steps=1, steps=2,
+                      stats_samples=2, valid_every=0)
+    ck = train(cfg, progress=False).checkpoint
+    kw = dict(frames=8, episodes=1, references_dir=tmp_path / "refs")
+    paths = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", **kw)
+    rows = summarize(paths)
+    for p in paths.values():
+        p.unlink()  # a fresh machine: the rows were committed, the rollout files were not
+    again = run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", **kw)
+    assert again == paths and not any(p.exists() for p in again.values())
+    assert json.dumps(summarize(again), sort_keys=True) == json.dumps(rows, sort_keys=True)  # as results.json has it
+    run_rollouts({"m": ck}, {"S": tiny_dataset}, tmp_path / "res", **{**kw, "episodes": 2})  # a row of 1 episode
+    assert paths[("m", "S")].exists() and paths[("carried", "S")].exists()
