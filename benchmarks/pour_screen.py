@@ -5,8 +5,10 @@
 
 For each episode: the Chamfer distance (mm) averaged over the frames and at the last one, the largest gap of the
 poured fraction (share of the liquid outside the container's body-frame bounding box) and that fraction at a few
-frames, model / truth, the largest relative gap of the mean neighbour count within 1.5 spacings, and the share of
-the liquid in the receiver's bounding box at the last frame, model / truth (a pour that turns to spray misses it).
+frames, model / truth, how fast the liquid in the container moves relative to its walls at a few frames (RMS mm per
+frame in its body frame, model / truth: a network that damps the liquid against its walls pours late), the largest
+relative gap of the mean neighbour count within 1.5 spacings, and the share of the liquid in the receiver's
+bounding box at the last frame, model / truth (a pour that turns to spray misses it).
 The raw network: no crossing projection, ``floor_catch`` on. ``--memory-smooth`` switches the support memory's
 pair weighting (``graph.memory.pair_weight``) on or off for a checkpoint trained either way.
 """
@@ -22,13 +24,14 @@ from pathlib import Path
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 REPORT = (60, 90, 120, 150)
+MOTION = (60, 90)  # frames of the motion in the container: the tilt has begun, the truth has not yet poured
 
 
 def screen_episode(sim, ep, frames: int, container: int, receiver: int | None, radius: float) -> dict:
     """The screen's figures for one episode (``sim`` already holds its meshes)."""
     import numpy as np
 
-    from fluidmanip.evaluation.metrics import chamfer_curve, neighbour_density, poured_fraction
+    from fluidmanip.evaluation.metrics import chamfer_curve, motion_in_container, neighbour_density, poured_fraction
     from fluidmanip.geometry import pose
     from fluidmanip.graph.build import HISTORY
     from fluidmanip.rollout import rollout
@@ -46,6 +49,8 @@ def screen_episode(sim, ep, frames: int, container: int, receiver: int | None, r
     row = {"frames": frames, "chamfer_mm": float(ch.mean()), "chamfer_last_mm": float(ch[-1]),
            "poured_gap": float(np.abs(pp - pt).max()),
            "poured": {str(f): [float(pp[f]), float(pt[f])] for f in REPORT + (frames - 1,) if f < frames},
+           "motion_mm": {str(f): [1e3 * motion_in_container(x, ep.poses[:frames, container], jug_v, f) for x in (pred, true)]
+                         for f in MOTION if f < frames},
            "density_gap": float(np.max(np.abs(dp - dt) / np.maximum(dt, 1e-9))) if len(dt) else float("nan")}
     if receiver is not None:
         v = ep.mesh_of(receiver)[0]
@@ -101,13 +106,15 @@ def main(argv=None) -> int:
         return 2
     print(f"{args.checkpoint} (memory smoothing: {args.memory_smooth}), {args.frames} frames, raw")
     print("| episode | Chamfer mean / last (mm) | poured gap | poured at " + ", ".join(str(f) for f in REPORT)
-          + ", last: model / truth | density gap | received: model / truth |")
-    print("|---|---|---|---|---|---|")
+          + ", last: model / truth | motion in the container at " + ", ".join(str(f) for f in MOTION)
+          + " (mm/frame): model / truth | density gap | received: model / truth |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         poured = ", ".join(f"{m:.2f}/{t:.2f}" for m, t in r["poured"].values())
+        motion = ", ".join(f"{m:.2f}/{t:.2f}" for m, t in r["motion_mm"].values()) or "-"
         rec = "{:.2f} / {:.2f}".format(*r["received"]) if "received" in r else "-"
         print(f"| {r['episode']} | {r['chamfer_mm']:.1f} / {r['chamfer_last_mm']:.1f} | {r['poured_gap']:.2f} | {poured} | "
-              f"{100 * r['density_gap']:.0f} % | {rec} |")
+              f"{motion} | {100 * r['density_gap']:.0f} % | {rec} |")
     if args.out:
         from fluidmanip.files import write_text
 

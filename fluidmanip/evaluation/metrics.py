@@ -105,6 +105,26 @@ def poured_fraction(positions: np.ndarray, poses: np.ndarray, vertices: np.ndarr
     return out
 
 
+def motion_in_container(positions: np.ndarray, poses: np.ndarray, vertices: np.ndarray, frame: int) -> float:
+    """RMS displacement (m per frame) in the container's body frame, from ``frame - 1`` to ``frame``, of the
+    particles inside its body-frame bounding box at ``frame``: how fast the liquid moves relative to its walls
+    (nan where none is inside). Liquid carried rigidly with the container scores 0.
+
+    ``positions`` ``[T, N, 3]`` world; ``poses`` ``[T, 7]`` the container's poses; ``vertices`` ``[V, 3]`` body frame.
+    """
+    from fluidmanip.geometry import pose
+
+    if not 1 <= frame < len(positions):
+        raise ValueError(f"frame must be in 1..{len(positions) - 1}, got {frame}")
+    lo, hi = np.min(vertices, 0), np.max(vertices, 0)
+    now = pose.apply_inverse(poses[frame], np.asarray(positions[frame], np.float64))
+    before = pose.apply_inverse(poses[frame - 1], np.asarray(positions[frame - 1], np.float64))
+    inside = np.all((now > lo) & (now < hi), axis=1)
+    if not inside.any():
+        return float("nan")
+    return float(np.sqrt(np.mean(np.sum((now - before)[inside] ** 2, axis=1))))
+
+
 def neighbour_density(positions: np.ndarray, radius: float) -> np.ndarray:
     """Per-frame mean number ``[T]`` of other particles within ``radius`` (m) of each particle: the liquid's
     compression seen without a kernel (12 at 1.5 spacings in a resting lattice-like liquid)."""

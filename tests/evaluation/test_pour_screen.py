@@ -38,6 +38,7 @@ def test_an_oracle_scores_no_gap(tiny_dataset):
     assert row["density_gap"] == pytest.approx(0.0, abs=1e-6)
     assert row["received"][0] == pytest.approx(row["received"][1])
     assert set(row["poured"]) == {"19"}  # the report frames beyond the episode are left out
+    assert row["motion_mm"] == {}
     with pytest.raises(ValueError, match="fewer than the 999 asked for"):
         _bench().screen_episode(sim, ep, 999, kin, None, 0.009)
 
@@ -53,6 +54,7 @@ def test_the_benchmark_prints_writes_and_refuses_bad_input(tiny_dataset, tmp_pat
     assert out.count("| 00000 |") == 1 and "10 frames, raw" in out
     rows = json.loads((tmp_path / "s.json").read_text())["rows"]
     assert rows[0]["frames"] == 10 and "received" not in rows[0] and rows[0]["chamfer_mm"] >= 0
+    assert "motion in the container at 60, 90 (mm/frame)" in out
     assert bench.main(args + ["--memory-smooth", "on"]) == 0  # the demo model has no memory: nothing to switch
     capsys.readouterr()
     assert bench.main(args[:2] + ["--episodes", "7", "--container", kin]) == 2
@@ -63,3 +65,24 @@ def test_the_benchmark_prints_writes_and_refuses_bad_input(tiny_dataset, tmp_pat
     assert "comma-separated integers" in capsys.readouterr().err
     assert bench.main([str(tmp_path / "none.pt"), str(tiny_dataset)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_motion_in_the_container_is_relative_to_its_walls():
+    import numpy as np
+
+    from fluidmanip.evaluation.metrics import motion_in_container
+    from fluidmanip.geometry import pose
+
+    rng = np.random.default_rng(0)
+    verts = np.array([[-0.1, -0.1, 0.0], [0.1, 0.1, 0.2]])
+    body = rng.uniform([-0.05, -0.05, 0.05], [0.05, 0.05, 0.15], (50, 3))
+    half = np.sin(0.1), np.cos(0.1)  # a tilt of 0.2 rad about x per frame, and a shift
+    poses = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.3, 0.1, 0.2, half[0], 0.0, 0.0, half[1]]])
+    carried = np.stack([pose.apply(poses[0], body), pose.apply(poses[1], body)])
+    assert motion_in_container(carried, poses, verts, 1) == pytest.approx(0.0, abs=1e-12)
+    slid = np.stack([pose.apply(poses[0], body), pose.apply(poses[1], body + [0.003, 0.004, 0.0])])
+    assert motion_in_container(slid, poses, verts, 1) == pytest.approx(0.005)
+    outside = np.stack([carried[0], carried[1] + 5.0])
+    assert np.isnan(motion_in_container(outside, poses, verts, 1))
+    with pytest.raises(ValueError, match="frame must be in 1..1"):
+        motion_in_container(carried, poses, verts, 0)
