@@ -307,9 +307,9 @@ def _evaluate_suite(args) -> int:
         raise FluidmanipError(f"--pair names two model labels, a,b (e.g. full,gns); got {args.pair!r}")
     rollouts = suite.run_rollouts(dict(zip(models, ckpts)), sets, out, args.device, args.rollout_frames or args.frames,
                                   args.project_crossings, episodes=args.episodes, references_dir=args.references_dir)
+    summary = suite.summarize(rollouts)  # keeps every row beside its rollout file
     if args.only_rollouts:
         return 0
-    summary = suite.summarize(rollouts)
     summary = suite.with_earlier_rows(summary, out) if args.references_only else summary
     written = suite.write_suite_report(summary, rollouts, out, suite=args.suite, videos=args.videos, pair=pair)
     write_resolved(args.options, out, "evaluate", folder=True)

@@ -177,7 +177,8 @@ class EvaluateOptions:
     project_crossings: bool = option(False, help="suite rollouts with the crossing projection on for every model")
     references_only: bool = option(False, help="suite: no models; add the trivial predictors and the chaos floor "
                                                "beside OUT/results.json's learned rows")
-    only_rollouts: bool = option(False, help="write the missing rollouts and stop (run several at once on disjoint "
+    only_rollouts: bool = option(False, help="write the missing rollouts and their table rows "
+                                             "(rollouts/*.row.json) and stop (run several at once on disjoint "
                                              "--models, then report)")
     references_dir: Path | None = option(None, help="suite: where the references' rollouts are kept (default "
                                                     "OUT/rollouts); name one folder for a raw and a projected suite")

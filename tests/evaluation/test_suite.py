@@ -38,6 +38,7 @@ def test_suite_command(tiny_dataset, tmp_path, monkeypatch):
     assert code == 0 and not (tmp_path / "res" / "results.json").exists()
     # 2 models and the 4 references (static, carried, ballistic, chaos floor) on 2 sets.
     assert len(list((tmp_path / "res" / "rollouts").glob("*.h5"))) == 12
+    assert len(list((tmp_path / "res" / "rollouts").glob("*.row.json"))) == 12  # the rows, kept to commit
     code = cli.main(["evaluate", "--suite", "mini", "--models", "full,gns", "--checkpoints", ",".join(ckpts),
                      "--data-dir", str(tmp_path / "data"), "--episodes", "1", "--frames", "10", "--out", str(tmp_path / "res"),
                      "--videos"])
