@@ -1,6 +1,6 @@
 target: 0.25
 checkpoint: fluidmanip/assets/demo_model.pt
-out: /work/t11/manip/pour/open-projected-seed1-0.25
+out: /work/t17/pour/open-mp-0.25
 frames: 360
 horizon: 10
 replan: 10
