@@ -82,7 +82,7 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                  spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
                  band: float = 0.0, restore_pole: float | None = None,
-                 intrusion_ramp: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+                 intrusion_ramp: int = 0, drift_walls: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -97,7 +97,12 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     added to every input velocity (frame t-j moves by ``-j dv``; the last input position stays), while the
     target still lands on the true next position. A liquid that lags behind its moving container in a
     rollout looks like this; with Galilean-invariant features only the walls reveal the offset, so the
-    model learns to make a liquid in contact co-move with its walls.
+    model learns to make a liquid in contact co-move with its walls. ``drift_walls`` (with the contact ``band`` in m)
+    removes only the offset's part into the walls instead: a particle at distance ``d`` from its nearest surface
+    within ``band`` (the objects at frame t) loses ``(1 - d / band) max(0, dv . n) n`` of it (``n`` the unit vector
+    towards that surface) and keeps the rest, and a particle beyond the band keeps all of it, as a liquid's
+    relative motion goes on in the ground truth where no wall stops it: sliding along a wall and flowing out of a
+    tilted jug are not undone (:func:`drift_kept`).
 
     ``compression`` (a share, with the particle ``spacing`` in m): one squeeze ``s`` ~ U(0, compression) per window
     that moves every particle down (world -z, the data's gravity axis) by ``s`` spacings per lattice layer of liquid
@@ -137,6 +142,7 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     x = w.positions[:-1]
     x_true = x
     target = w.positions[-1]
+    kept = None  # [N, 3] the share of the drift's offset the target keeps (drift_walls)
     h = x.shape[0] - 1
     if noise_std > 0:
         vel_noise = torch.randn(x[1:].shape, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * (noise_std / h**0.5)
@@ -147,6 +153,8 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         dv = torch.randn(3, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * drift_std
         back = torch.arange(h, -1, -1, dtype=x.dtype, device=x.device)  # frames before t: H .. 0
         x = x - back[:, None, None] * dv
+        if drift_walls:
+            kept = drift_kept(x_true[-1], w.poses[-2], w.meshes, dv, band)
     if compression > 0:
         x = x + squeeze_shift(x[-1], compression, spacing, generator)[None]
     if lag_offset_std > 0:
@@ -166,7 +174,44 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         # x_{t+1} = x_t + v_t + a: keeping (1 - K) E_t + (1 - D) (E_t - E_{t-1}) of the errors in the next position
         # is the acceleration a_true - K E_t - D (E_t - E_{t-1}).
         target = w.positions[-1] + (1.0 - k) * e_now + (1.0 - d) * (e_now - e_before)
+        if kept is not None:
+            target = target + d * kept  # the errors' answer above removes D dv of a drift; it keeps the part kept
+    elif kept is not None:
+        target = target + kept
     return x, acceleration(target, x[-1], x[-2])
+
+
+def nearest_walls(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, band: float
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """For positions ``x`` ``[N, 3]`` (m, world) and the objects at ``poses`` ``[Q, 7]``: the unit vector ``[N, 3]``
+    towards each particle's nearest surface within ``band`` (m) and the distance ``[N]`` to it (m). Particles beyond
+    the band, or inside a solid, get a zero vector and the distance ``band``."""
+    towards = torch.zeros_like(x)
+    nearest = torch.full((x.shape[0],), float(band), dtype=x.dtype, device=x.device)
+    if meshes is None or meshes.num_objects == 0 or x.shape[0] == 0 or band <= 0:
+        return towards, nearest
+    for k in range(meshes.num_objects):
+        face, uv, dist = closest_faces(meshes.bodies[k], poses[k], x, band)
+        dist = torch.as_tensor(dist, dtype=x.dtype, device=x.device)
+        hit = torch.nonzero((face >= 0) & (dist > 0) & (dist < nearest)).squeeze(1)
+        if hit.numel() == 0:
+            continue
+        to = surface_points(meshes, k, poses[k], x[hit], face[hit], uv[hit]).to(x.dtype) - x[hit]
+        towards[hit] = to / torch.linalg.norm(to, dim=-1, keepdim=True).clamp_min(1e-12)
+        nearest[hit] = dist[hit]
+    return towards, nearest
+
+
+def drift_kept(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, dv: torch.Tensor, band: float) -> torch.Tensor:
+    """``[N, 3]`` the part of a drift's velocity offset ``dv`` ``[3]`` (m / frame) that :func:`noisy_inputs`'
+    ``drift_walls`` keeps for positions ``x`` ``[N, 3]`` (m, world) and the objects at ``poses``: all of it, less
+    ``(1 - d / band) max(0, dv . n) n`` for a particle at distance ``d`` from its nearest surface within ``band``
+    (``n`` towards it)."""
+    if band <= 0:
+        raise ValueError("drift_walls needs the contact band (m)")
+    n, d = nearest_walls(x, poses, meshes, band)
+    into = torch.clamp(n @ dv, min=0.0) * torch.clamp(1.0 - d / band, min=0.0)
+    return dv[None, :] - into[:, None] * n
 
 
 def wall_shift(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, intrusion: float, spacing: float, band: float,
@@ -178,21 +223,8 @@ def wall_shift(x: torch.Tensor, poses: torch.Tensor, meshes: SceneMeshes, intrus
     if spacing <= 0 or band <= 0:
         raise ValueError("intrusion needs the particle spacing and the contact band (m)")
     s = float(torch.rand((), generator=generator)) * intrusion
-    shift = torch.zeros_like(x)
-    if meshes is None or meshes.num_objects == 0 or x.shape[0] == 0:
-        return shift
-    nearest = torch.full((x.shape[0],), float(band), dtype=x.dtype, device=x.device)
-    for k in range(meshes.num_objects):
-        face, uv, dist = closest_faces(meshes.bodies[k], poses[k], x, band)
-        dist = torch.as_tensor(dist, dtype=x.dtype, device=x.device)
-        hit = torch.nonzero((face >= 0) & (dist > 0) & (dist < nearest)).squeeze(1)
-        if hit.numel() == 0:
-            continue
-        towards = surface_points(meshes, k, poses[k], x[hit], face[hit], uv[hit]).to(x.dtype) - x[hit]  # to the wall
-        gap = torch.linalg.norm(towards, dim=-1, keepdim=True).clamp_min(1e-12)
-        nearest[hit] = dist[hit]
-        shift[hit] = (s * spacing) * (1.0 - dist[hit, None] / band) * towards / gap
-    return shift
+    towards, nearest = nearest_walls(x, poses, meshes, band)
+    return (s * spacing) * (1.0 - nearest[:, None] / band) * towards
 
 
 def squeeze_shift(x: torch.Tensor, compression: float, spacing: float, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -56,6 +56,7 @@ class TrainConfig:
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
+    drift_walls: bool = False  # the drift's target removes only the offset's part into the nearest wall within r_object (tapering to 0 at r_object's edge) and keeps the rest, as the ground truth stops only motion into walls: sliding along a wall and a pour's outflow are not undone (data.windows.drift_kept)
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
     wall_intrusion: float = 0.0  # the deepest shift, in spacings, of a window's liquid towards its nearest wall within r_object (tapering to 0 at r_object's edge; one draw per window; the target still lands on the truth), so the model learns to push a liquid that sags into a wall back out
     intrusion_ramp: int = 0  # wall_intrusion built up over the last this many input frames (frame t-j shifted by max(0, 1 - j / R) of it), so a particle moves into the wall within the history and its path shows the face it entered through (wall_entry); 0: the same shift in every frame
@@ -153,6 +154,7 @@ class TrainConfig:
              f"restore_pole must lie in [0, 1), got {self.restore_pole}")
         need(self.restore_pole is None or self.noise_correction == 1.0,
              "restore_pole sets how the noise is corrected; set noise_correction: 1")
+        need(not self.drift_walls or self.drift > 0, "drift_walls shapes the drift's target; set drift above 0")
         need(self.intrusion_ramp >= 0, f"intrusion_ramp must be at least 0, got {self.intrusion_ramp}")
         need(not self.intrusion_ramp or self.wall_intrusion > 0, "intrusion_ramp builds up wall_intrusion; set wall_intrusion above 0")
         need(not self.wall_entry or self.signed_walls, "wall_entry moves the signed walls' points; set signed_walls: true")

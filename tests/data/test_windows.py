@@ -354,3 +354,44 @@ def test_intrusion_ramp_moves_the_liquid_into_the_wall_within_the_history():
     torch.testing.assert_close(next_position(ramp[-1], ramp[-2], a_pole), w.positions[-1])  # p = 0: the truth at once
     with pytest.raises(ValueError, match="intrusion_ramp must be at least 0"):
         noisy_inputs(w, 0.0, torch.Generator(), intrusion_ramp=-1, **kw)
+
+
+def test_drift_walls_removes_only_the_offsets_part_into_the_wall():
+    """``drift_walls``: near a floor the target removes the drift's downward part, tapered with the distance (all of it
+    at the surface, none beyond the band), and keeps its part along the floor; a drift away from the floor and the
+    drift of a particle beyond the band are kept whole. With ``restore_pole`` 0 the same parts are kept."""
+    import trimesh
+
+    from fluidmanip.data.windows import drift_kept
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    spacing, band = 0.006, 0.0144
+    box = trimesh.creation.box([0.2, 0.2, 0.02])  # its top face at z = 0
+    meshes = SceneMeshes.from_arrays([(box.vertices - [0, 0, 0.01], box.faces)], [True], dtype=torch.float64)
+    column = torch.tensor([[0.0, 0.0, z] for z in (0.5, 1.5, 3.5)], dtype=torch.float64) * spacing
+    pos = column[None].expand(HISTORY + 2, -1, -1).clone()
+    pos[..., 0] += torch.arange(HISTORY + 2, dtype=torch.float64)[:, None] * 1e-3  # sliding along the floor
+    poses = torch.tensor(np.tile(pose.make_pose([0, 0, 0.0], [0, 0, 0, 1.0]), (HISTORY + 1, 1, 1)))
+    w = Window(pos, poses, meshes)
+    down = torch.tensor([1e-3, -2e-3, -3e-3], dtype=torch.float64)
+    kept = drift_kept(pos[-2], poses[-1], meshes, down, band)
+    taper = torch.tensor([1 - 0.5 * spacing / band, 1 - 1.5 * spacing / band, 0.0], dtype=torch.float64)
+    expected = down[None].repeat(3, 1)
+    expected[:, 2] = down[2] * (1 - taper)  # the part into the floor goes, most of it at the surface
+    torch.testing.assert_close(kept, expected, rtol=0, atol=1e-9)  # the distances come in single precision
+    up = torch.tensor([1e-3, 0.0, 3e-3], dtype=torch.float64)
+    torch.testing.assert_close(drift_kept(pos[-2], poses[-1], meshes, up, band), up[None].expand(3, 3))  # away: kept
+
+    gen = lambda: torch.Generator().manual_seed(5)  # noqa: E731
+    x, a = noisy_inputs(w, 0.0, gen(), drift_std=1e-3, drift_walls=True, band=band)
+    x_all, a_all = noisy_inputs(w, 0.0, gen(), drift_std=1e-3)
+    torch.testing.assert_close(x, x_all, rtol=0, atol=0)  # the same inputs as the plain drift
+    dv = (x[-1] - x[-2]) - (w.positions[-2] - w.positions[-3])  # [N, 3] the offset, the same for every particle
+    landed = next_position(x[-1], x[-2], a)
+    torch.testing.assert_close(landed - w.positions[-1], drift_kept(w.positions[-2], poses[-1], meshes, dv[0], band))
+    torch.testing.assert_close(next_position(x[-1], x[-2], a_all), w.positions[-1])  # the plain drift removes all
+    _, a_pole = noisy_inputs(w, 0.0, gen(), correction=1.0, drift_std=1e-3, drift_walls=True, band=band, restore_pole=0.0)
+    torch.testing.assert_close(a_pole, a)
+    with pytest.raises(ValueError, match="drift_walls needs the contact band"):
+        noisy_inputs(w, 0.0, gen(), drift_std=1e-3, drift_walls=True)

@@ -273,3 +273,19 @@ def test_intrusion_ramp_and_wall_entry_are_checked_and_reach_the_graphs(tiny_dat
     assert ck["graph"]["wall_entry"] is True and ck["config"]["intrusion_ramp"] == 2
     sim, _ = checkpoint.simulator_from_checkpoint(tmp_path / "run" / "checkpoint.pt")
     assert sim.settings.wall_entry
+
+
+def test_drift_walls_is_checked_and_reaches_the_targets(tiny_dataset, tmp_path):
+    """drift_walls needs a drift; a run with it trains and keeps it in its checkpoint, and its targets differ from the
+    plain drift's (the part along the walls and the bulk's offset stay)."""
+    from fluidmanip.training.train_config import TrainConfig
+
+    with pytest.raises(ValueError, match="drift_walls shapes the drift's target"):
+        TrainConfig(train=("x",), drift_walls=True)
+    spread = {}
+    for walls in (False, True):
+        cfg = small_config(tiny_dataset, tmp_path / f"w{walls}", drift=0.5, drift_walls=walls, steps=2)
+        ck = checkpoint.load(train(cfg, progress=False).checkpoint)
+        assert ck["config"]["drift_walls"] is walls
+        spread[walls] = ck["model"]["target.std"]
+    assert not torch.allclose(spread[False], spread[True]), spread
