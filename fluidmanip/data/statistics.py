@@ -34,11 +34,11 @@ def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, s
                     target_shift=None, noise_correction: float = 0.0, drift_std: float = 0.0,
                     compression: float = 0.0, spacing: float = 0.0, lag_offset_std: float = 0.0,
                     intrusion: float = 0.0, band: float = 0.0, restore_pole: float | None = None,
-                    intrusion_ramp: int = 0, drift_walls: bool = False) -> dict:
+                    intrusion_ramp: int = 0, drift_walls: bool = False, drift_correction: float = 1.0) -> dict:
     """Set ``model.in_norm[*]`` and ``model.target`` from ``samples`` random noisy windows.
 
     ``make_graph(positions, poses, meshes)`` builds a graph the way the model will see it;
-    ``noise_correction``, ``drift_std``, ``compression``, ``spacing``, ``lag_offset_std``, ``intrusion``, ``band``, ``restore_pole``, ``intrusion_ramp`` and ``drift_walls`` are
+    ``noise_correction``, ``drift_std``, ``compression``, ``spacing``, ``lag_offset_std``, ``intrusion``, ``band``, ``restore_pole``, ``intrusion_ramp``, ``drift_walls`` and ``drift_correction`` are
     :func:`noisy_inputs`' ``correction`` and its namesakes; ``target_shift`` ``[3]`` (e.g. the given gravity) is subtracted from the target accelerations.
     Returns the statistics as plain lists (for logs).
     """
@@ -50,7 +50,7 @@ def fit_normalizers(model, episodes: EpisodeSet, make_graph, noise_std: float, s
     for _ in range(samples):
         w = episodes.window(*episodes.sample(rng))
         x, a = noisy_inputs(w, noise_std, gen, noise_correction, drift_std, compression, spacing, lag_offset_std,
-                            intrusion, band, restore_pole, intrusion_ramp, drift_walls)
+                            intrusion, band, restore_pole, intrusion_ramp, drift_walls, drift_correction)
         g = make_graph(x, w.poses, w.meshes)
         for k, feats in model.normalizer_inputs(g).items():
             moments[k].add(feats)

@@ -82,7 +82,8 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
                  correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                  spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
                  band: float = 0.0, restore_pole: float | None = None,
-                 intrusion_ramp: int = 0, drift_walls: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+                 intrusion_ramp: int = 0, drift_walls: bool = False,
+                 drift_correction: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Noised input positions ``[H + 1, N, 3]`` and the corrected target acceleration ``[N, 3]``.
 
     Random-walk noise as in GNS: velocity noise of std ``noise_std / sqrt(H)`` per step, summed over
@@ -102,7 +103,9 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     within ``band`` (the objects at frame t) loses ``(1 - d / band) max(0, dv . n) n`` of it (``n`` the unit vector
     towards that surface) and keeps the rest, and a particle beyond the band keeps all of it, as a liquid's
     relative motion goes on in the ground truth where no wall stops it: sliding along a wall and flowing out of a
-    tilted jug are not undone (:func:`drift_kept`).
+    tilted jug are not undone (:func:`drift_kept`). ``drift_correction`` c in [0, 1] removes only the share c of
+    what the target would remove (1: all of it; 0: the offset goes on, as Galilean invariance alone would have it):
+    a rollout that answers its offsets so lets them decay as ``(1 - c)^t`` rather than in one frame.
 
     ``compression`` (a share, with the particle ``spacing`` in m): one squeeze ``s`` ~ U(0, compression) per window
     that moves every particle down (world -z, the data's gravity axis) by ``s`` spacings per lattice layer of liquid
@@ -137,12 +140,14 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
     """
     if intrusion_ramp < 0:
         raise ValueError(f"intrusion_ramp must be at least 0 (0: the same shift in every frame), got {intrusion_ramp}")
+    if not 0.0 <= drift_correction <= 1.0:
+        raise ValueError(f"drift_correction must lie in [0, 1], got {drift_correction}")
     if restore_pole is not None and not (0.0 <= restore_pole < 1.0 and correction == 1.0):
         raise ValueError(f"restore_pole must lie in [0, 1) with correction 1, got {restore_pole} with {correction}")
     x = w.positions[:-1]
     x_true = x
     target = w.positions[-1]
-    kept = None  # [N, 3] the share of the drift's offset the target keeps (drift_walls)
+    kept = None  # [N, 3] the part of the drift's offset the target keeps (drift_walls, drift_correction); None: none
     h = x.shape[0] - 1
     if noise_std > 0:
         vel_noise = torch.randn(x[1:].shape, generator=generator, dtype=x.dtype, device="cpu").to(x.device) * (noise_std / h**0.5)
@@ -155,6 +160,9 @@ def noisy_inputs(w: Window, noise_std: float, generator: torch.Generator | None 
         x = x - back[:, None, None] * dv
         if drift_walls:
             kept = drift_kept(x_true[-1], w.poses[-2], w.meshes, dv, band)
+        if drift_correction != 1.0:
+            removed = dv[None, :] - (kept if kept is not None else torch.zeros_like(x[-1]))
+            kept = dv[None, :] - drift_correction * removed
     if compression > 0:
         x = x + squeeze_shift(x[-1], compression, spacing, generator)[None]
     if lag_offset_std > 0:

@@ -146,7 +146,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
                     drift_std: float = 0.0, compression: float = 0.0, spacing: float = 0.0,
                     lag_offset_std: float = 0.0, intrusion: float = 0.0,
                     restore_pole: float | None = None, intrusion_ramp: int = 0,
-                    drift_walls: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    drift_walls: bool = False, drift_correction: float = 1.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pushforward: the noisy window of episode ``i`` at frame ``t`` rolled ``unroll`` learned steps forward
     without gradient, so the loss step sees the model's own drift.
 
@@ -160,7 +160,7 @@ def unrolled_inputs(model, episodes: EpisodeSet, settings: GraphSettings, i: int
     w = episodes.window(i, t)
     x, a = noisy_inputs(w, noise_std, generator, noise_correction, drift_std, compression, spacing, lag_offset_std,
                         intrusion, settings.r_object if intrusion > 0 or drift_walls else 0.0, restore_pole,
-                        intrusion_ramp, drift_walls)
+                        intrusion_ramp, drift_walls, drift_correction)
     if unroll == 0:
         return x, w.poses, a
     poses = episodes.poses[i]
@@ -176,7 +176,8 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
                generator: torch.Generator, loss: str = "mse", huber_delta: float = 1.0,
                noise_correction: float = 0.0, drift_std: float = 0.0, compression: float = 0.0,
                spacing: float = 0.0, lag_offset_std: float = 0.0, intrusion: float = 0.0,
-               restore_pole: float | None = None, intrusion_ramp: int = 0, drift_walls: bool = False) -> torch.Tensor:
+               restore_pole: float | None = None, intrusion_ramp: int = 0, drift_walls: bool = False,
+               drift_correction: float = 1.0) -> torch.Tensor:
     """Mean squared error (or Huber loss) of normalized accelerations over ``windows``: ``(episode, frame)``
     or ``(episode, frame, unroll)`` (pushforward, :func:`unrolled_inputs`)."""
     graphs, targets = [], []
@@ -185,7 +186,7 @@ def batch_loss(model, episodes: EpisodeSet, settings: GraphSettings, noise_std: 
         unroll = win[2] if len(win) > 2 else 0
         x, poses, a = unrolled_inputs(model, episodes, settings, i, t, unroll, noise_std, generator, noise_correction,
                                       drift_std, compression, spacing, lag_offset_std, intrusion, restore_pole,
-                                      intrusion_ramp, drift_walls)
+                                      intrusion_ramp, drift_walls, drift_correction)
         graphs.append(make_graph(settings, x, poses, episodes.meshes[i]))
         g = gravity_tensor(settings, a)
         targets.append(a if g is None else a - g)
@@ -357,7 +358,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
                         target_shift=settings.gravity, noise_correction=cfg.noise_correction,
                         drift_std=cfg.drift * episodes.spacing, compression=cfg.compression, spacing=episodes.spacing,
                         lag_offset_std=lag_offset_std, intrusion=cfg.wall_intrusion, band=settings.r_object,
-                        restore_pole=cfg.restore_pole, intrusion_ramp=cfg.intrusion_ramp, drift_walls=cfg.drift_walls)
+                        restore_pole=cfg.restore_pole, intrusion_ramp=cfg.intrusion_ramp, drift_walls=cfg.drift_walls,
+                        drift_correction=cfg.drift_correction)
         if cfg.init_from is not None:
             # After the fit: the normalizers the warm weights were trained with replace the fresh statistics.
             copied, fresh = warm_start(model, cfg.init_from, cfg.model)
@@ -406,7 +408,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
                    for _ in range(cfg.batch_size)]
         loss = batch_loss(train_model, episodes, settings, noise_std, windows, gen, cfg.loss, cfg.huber_delta,
                           cfg.noise_correction, cfg.drift * episodes.spacing, cfg.compression, episodes.spacing,
-                          lag_offset_std, cfg.wall_intrusion, cfg.restore_pole, cfg.intrusion_ramp, cfg.drift_walls)
+                          lag_offset_std, cfg.wall_intrusion, cfg.restore_pole, cfg.intrusion_ramp, cfg.drift_walls,
+                          cfg.drift_correction)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

@@ -56,6 +56,7 @@ class TrainConfig:
     noise: float = 0.0084  # input velocity noise std in particle spacings (paper: 0.00067 = 0.0056 r_l with its r_l = 0.12)
     noise_correction: float = 0.0  # share of the input position noise the target removes (0: GNS, velocity noise only; 1: back to the true position)
     drift: float = 0.0  # std of one velocity offset per window for the whole liquid, in spacings per frame, that the target removes
+    drift_correction: float = 1.0  # share of the drift's offset (or with drift_walls of its part into the walls) that the target removes, so a rollout's offsets decay as (1 - c)^t per frame; 1: removed in one frame
     drift_walls: bool = False  # the drift's target removes only the offset's part into the nearest wall within r_object (tapering to 0 at r_object's edge) and keeps the rest, as the ground truth stops only motion into walls: sliding along a wall and a pour's outflow are not undone (data.windows.drift_kept)
     compression: float = 0.0  # the largest squeeze of a window's liquid columns toward their bottoms, in spacings per layer below (one draw per window; the target still lands on the truth), so the model learns to push a sagging column back up
     wall_intrusion: float = 0.0  # the deepest shift, in spacings, of a window's liquid towards its nearest wall within r_object (tapering to 0 at r_object's edge; one draw per window; the target still lands on the truth), so the model learns to push a liquid that sags into a wall back out
@@ -147,6 +148,7 @@ class TrainConfig:
         for name in ("noise", "drift", "acceleration_skip_clip", "lag_offset", "support_memory_clip"):
             number(name, 0.0, strict=False)
         number("noise_correction", 0.0, strict=False, high=1.0)
+        number("drift_correction", 0.0, strict=False, high=1.0)
         need(math.isfinite(self.ema) and 0.0 <= self.ema < 1.0, f"ema must lie in [0, 1) (0: off), got {self.ema}")
         number("compression", 0.0, strict=False, high=0.5)
         number("wall_intrusion", 0.0, strict=False, high=2.0)

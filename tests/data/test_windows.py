@@ -393,5 +393,22 @@ def test_drift_walls_removes_only_the_offsets_part_into_the_wall():
     torch.testing.assert_close(next_position(x[-1], x[-2], a_all), w.positions[-1])  # the plain drift removes all
     _, a_pole = noisy_inputs(w, 0.0, gen(), correction=1.0, drift_std=1e-3, drift_walls=True, band=band, restore_pole=0.0)
     torch.testing.assert_close(a_pole, a)
+    _, a_half = noisy_inputs(w, 0.0, gen(), drift_std=1e-3, drift_walls=True, band=band, drift_correction=0.5)
+    removed = dv - drift_kept(w.positions[-2], poses[-1], meshes, dv[0], band)
+    torch.testing.assert_close(next_position(x[-1], x[-2], a_half) - w.positions[-1], dv - 0.5 * removed)
     with pytest.raises(ValueError, match="drift_walls needs the contact band"):
         noisy_inputs(w, 0.0, gen(), drift_std=1e-3, drift_walls=True)
+
+
+def test_drift_correction_removes_that_share_of_the_offset(window):
+    """``drift_correction`` c: the target lands ``(1 - c) dv`` past the true next position (1: on it; 0: the offset goes
+    on), the same inputs drawn; out of [0, 1] it is refused."""
+    gen = lambda: torch.Generator().manual_seed(9)  # noqa: E731
+    x1, a1 = noisy_inputs(window, 0.0, gen(), drift_std=1e-3)
+    dv = (x1[-1] - x1[-2]) - (window.positions[-2] - window.positions[-3])  # [N, 3]
+    for c in (0.0, 0.5):
+        x, a = noisy_inputs(window, 0.0, gen(), drift_std=1e-3, drift_correction=c)
+        torch.testing.assert_close(x, x1, rtol=0, atol=0)
+        torch.testing.assert_close(next_position(x[-1], x[-2], a) - window.positions[-1], (1 - c) * dv, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"drift_correction must lie in \[0, 1\]"):
+        noisy_inputs(window, 0.0, gen(), drift_std=1e-3, drift_correction=1.5)

@@ -276,12 +276,14 @@ def test_intrusion_ramp_and_wall_entry_are_checked_and_reach_the_graphs(tiny_dat
 
 
 def test_drift_walls_is_checked_and_reaches_the_targets(tiny_dataset, tmp_path):
-    """drift_walls needs a drift; a run with it trains and keeps it in its checkpoint, and its targets differ from the
+    """drift_walls needs a drift and drift_correction a share; a run with it trains and keeps it in its checkpoint, and its targets differ from the
     plain drift's (the part along the walls and the bulk's offset stay)."""
     from fluidmanip.training.train_config import TrainConfig
 
     with pytest.raises(ValueError, match="drift_walls shapes the drift's target"):
         TrainConfig(train=("x",), drift_walls=True)
+    with pytest.raises(ValueError, match="drift_correction must be a finite number >= 0 and <= 1"):
+        TrainConfig(train=("x",), drift=0.1, drift_correction=1.5)
     spread = {}
     for walls in (False, True):
         cfg = small_config(tiny_dataset, tmp_path / f"w{walls}", drift=0.5, drift_walls=walls, steps=2)
