@@ -213,15 +213,17 @@ def test_a_concave_corner_is_put_back_inside_the_cup():
 
     meshes = _cup()
     pose = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
-    x0 = torch.tensor([[0.095, 0.05, 0.004]], dtype=torch.float64)
-    x1 = torch.tensor([[0.102, 0.05, -0.001]], dtype=torch.float64)
+    # Particle 0 stays in the middle of the cup, so the later passes check a subset (particle 1 alone).
+    x0 = torch.tensor([[0.05, 0.05, 0.05], [0.095, 0.05, 0.004]], dtype=torch.float64)
+    x1 = torch.tensor([[0.05, 0.05, 0.049], [0.102, 0.05, -0.001]], dtype=torch.float64)
     one, n1 = project_crossings(x0, x1, pose, pose, meshes, 0.003, passes=1)
     fixed, n = project_crossings(x0, x1, pose, pose, meshes, 0.003)
     assert n == 1 and n1 == 1
-    np.testing.assert_allclose(fixed[0].numpy(), [0.097, 0.05, 0.003], atol=1e-9)
-    assert int(crossing_faces(meshes.bodies[0], pose[0], pose[0], x0, fixed)[0]) < 0
+    np.testing.assert_allclose(fixed[1].numpy(), [0.097, 0.05, 0.003], atol=1e-9)
+    assert torch.equal(fixed[0], x1[0]) and torch.equal(one[0], x1[0])
+    assert (crossing_faces(meshes.bodies[0], pose[0], pose[0], x0, fixed) < 0).all()
     # With a single pass the corrected path would still cross the bottom: the particle is carried with the cup.
-    np.testing.assert_allclose(one[0].numpy(), x0[0].numpy(), atol=1e-12)
+    np.testing.assert_allclose(one[1].numpy(), x0[1].numpy(), atol=1e-12)
 
 
 def test_a_moving_cup_carries_what_still_crosses_after_the_last_pass():
@@ -234,3 +236,37 @@ def test_a_moving_cup_carries_what_still_crosses_after_the_last_pass():
     x1 = torch.tensor([[0.102, 0.06, -0.001]], dtype=torch.float64)
     one, _ = project_crossings(x0, x1, pose0, pose1, meshes, 0.003, passes=1)
     np.testing.assert_allclose(one[0].numpy(), [0.095, 0.06, 0.004], atol=1e-12)
+
+
+def test_what_a_ceiling_pushes_under_a_moving_floor_is_carried_with_the_floor():
+    """One pass: a particle rising from the floor's top plane into a low ceiling is put back below it, under the
+    floor's top (the offset exceeds the gap); the floor, which moves 1 cm along x, then carries it (its frame-t place
+    in the floor's frame). A particle the same pass put back on top of the floor stays where the pass put it."""
+    floor, _ = _flat_floor()
+    ceiling = trimesh.creation.box([0.04, 0.04, 0.01])
+    ceiling.apply_translation([0.5, 0.0, 0.009])  # its underside at z = 0.004, beyond the floor slab's edge
+    meshes = SceneMeshes.from_arrays([(floor.vertices[0].numpy(), floor.faces[0].numpy()), (ceiling.vertices, ceiling.faces)],
+                                     [False, False], planes=[True, False], dtype=torch.float64)
+    still = torch.tensor(pose_math.make_pose([0, 0, 0]))
+    moved = torch.tensor(pose_math.make_pose([0.01, 0, 0]))
+    pose0, pose1 = torch.stack([still, still]), torch.stack([moved, still])
+    x0 = torch.tensor([[0.5, 0.0, 0.0], [0.08, 0.0, 0.002]], dtype=torch.float64)
+    x1 = torch.tensor([[0.5, 0.0, 0.0045], [0.09, 0.0, -0.002]], dtype=torch.float64)  # into the ceiling; into the floor
+    fixed, n = project_crossings(x0, x1, pose0, pose1, meshes, 0.005, passes=1)
+    assert n == 2
+    np.testing.assert_allclose(fixed.numpy(), [[0.51, 0.0, 0.0], [0.09, 0.0, 0.005]], atol=1e-12)
+
+
+def test_the_carried_survivor_is_found_whichever_face_it_crosses_first():
+    """The moving cup's survivor, with the cup's faces renumbered so that each face in turn is face 0."""
+    from fluidmanip.groundtruth.validation import open_box
+
+    box = open_box((0.1, 0.1, 0.1), 0.004)
+    pose0 = torch.tensor(pose_math.make_pose([0, 0, 0]))[None]
+    pose1 = torch.tensor(pose_math.make_pose([0, 0.01, 0]))[None]
+    x0 = torch.tensor([[0.095, 0.05, 0.004]], dtype=torch.float64)
+    x1 = torch.tensor([[0.102, 0.06, -0.001]], dtype=torch.float64)
+    for shift in range(len(box.faces)):
+        meshes = SceneMeshes.from_arrays([(box.vertices, np.roll(box.faces, shift, axis=0))], [False], dtype=torch.float64)
+        one, _ = project_crossings(x0, x1, pose0, pose1, meshes, 0.003, passes=1)
+        np.testing.assert_allclose(one[0].numpy(), [0.095, 0.06, 0.004], atol=1e-12)

@@ -325,6 +325,8 @@ def test_wall_intrusion_moves_the_liquid_near_a_wall_into_it_and_the_target_brin
     assert len(set(deep)) == 12 and min(deep) < 0  # a new depth per window; some put the lowest particle in the solid
     with pytest.raises(ValueError, match="intrusion needs the particle spacing and the contact band"):
         noisy_inputs(w, 0.0, torch.Generator(), intrusion=1.0, spacing=spacing)
+    with pytest.raises(ValueError, match="intrusion needs the particle spacing and the contact band"):
+        noisy_inputs(w, 0.0, torch.Generator(), intrusion=1.0, spacing=0.0, band=band)
 
 
 def test_intrusion_ramp_moves_the_liquid_into_the_wall_within_the_history():
@@ -412,3 +414,142 @@ def test_drift_correction_removes_that_share_of_the_offset(window):
         torch.testing.assert_close(next_position(x[-1], x[-2], a) - window.positions[-1], (1 - c) * dv, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match=r"drift_correction must lie in \[0, 1\]"):
         noisy_inputs(window, 0.0, gen(), drift_std=1e-3, drift_correction=1.5)
+
+
+def test_compression_moves_each_inner_particle_down_by_its_layers_below_times_the_drawn_share():
+    """Inside the block (its columns whole within 1.5 spacings) a particle with k layers below moves down by exactly
+    ``s k`` spacings, ``s = compression U(0, 1)`` drawn from the window's generator; the same generator state gives
+    the same squeeze."""
+    spacing = 0.006
+    w = _column_window(spacing=spacing)
+    x, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(4), compression=0.2, spacing=spacing)
+    s = float(torch.rand((), generator=torch.Generator().manual_seed(4))) * 0.2
+    p = w.positions[-2]
+    inner = ((p[:, :2] / spacing).round().clamp(1, 2) == (p[:, :2] / spacing).round()).all(-1)
+    k = (p[:, 2] / spacing).round()
+    torch.testing.assert_close((x[-1] - p)[inner, 2], -s * spacing * k[inner], rtol=0, atol=1e-12)
+    again, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(4), compression=0.2, spacing=spacing)
+    torch.testing.assert_close(again, x, rtol=0, atol=0)
+
+
+def test_compression_reads_the_columns_of_the_last_input_frame():
+    """The particle on top of a column at frame t counts its column's layers; at the earlier frames it stood two
+    spacings aside, over nothing. The squeeze is the one of frame t's columns, applied to every frame."""
+    spacing = 0.006
+    column = torch.tensor([[0.0, 0.0, z * spacing] for z in range(4)], dtype=torch.float64)
+    pos = column[None].repeat(HISTORY + 2, 1, 1)
+    pos[:HISTORY, 3, 0] = 2 * spacing  # the top particle arrives over the column at frame t only
+    w = Window(pos, torch.zeros((HISTORY + 1, 0, 7), dtype=torch.float64), None)
+    x, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(4), compression=0.2, spacing=spacing)
+    shift = (x - pos[:-1])[-1, :, 2]
+    assert float(shift[3]) < float(shift[2]) < 0  # three layers under it at frame t, not none
+
+
+def test_lag_offset_is_the_generators_draw_times_its_std(window):
+    """The offset ``b`` is ``N(0, 1)`` per axis from the window's generator, in the data's precision, times
+    ``lag_offset_std``, added so that frame t-j moves by ``j (j - 1) / 2 b``."""
+    x, _ = noisy_inputs(window, 0.0, torch.Generator().manual_seed(5), lag_offset_std=1e-3)
+    b = torch.randn(3, generator=torch.Generator().manual_seed(5), dtype=torch.float64) * 1e-3
+    j = torch.arange(HISTORY, -1, -1, dtype=torch.float64)
+    torch.testing.assert_close(x - window.positions[:-1], (0.5 * j * (j - 1))[:, None, None] * b.expand(1, 1, 3)
+                               .expand(HISTORY + 1, x.shape[1], 3), rtol=0, atol=1e-15)
+
+
+def _moving_floor_window(spacing: float = 0.006):
+    """A floor (top face at body z = 0) rising 1 mm a frame under particles that sink 0.5 mm a frame: every frame's
+    distances differ. Particles: 0.5 and 1.5 spacings above the floor at frame t, one beyond the band, one inside."""
+    import trimesh
+
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    box = trimesh.creation.box([0.2, 0.2, 0.02])
+    meshes = SceneMeshes.from_arrays([(box.vertices - [0, 0, 0.01], box.faces)], [True], dtype=torch.float64)
+    frames = torch.arange(HISTORY + 2, dtype=torch.float64) - HISTORY  # t-H .. t+1 as -H .. 1
+    floor_z = 1e-3 * frames  # the floor's height at each frame
+    at_t = torch.tensor([[0.0, 0.0, 0.5], [0.03, 0.0, 1.5], [0.06, 0.0, 3.5], [0.09, 0.0, -0.5]],
+                        dtype=torch.float64) * torch.tensor([1.0, 1.0, spacing], dtype=torch.float64)
+    pos = at_t[None] + torch.stack([torch.zeros_like(frames), torch.zeros_like(frames), -5e-4 * frames], -1)[:, None]
+    poses = torch.tensor(np.stack([pose.make_pose([0, 0, float(z)])[None] for z in floor_z[1:]]))  # t-H+1 .. t+1
+    return Window(pos, poses, meshes), meshes
+
+
+def test_drift_walls_reads_the_walls_and_positions_of_frame_t():
+    """The kept part is the one of frame t (the particles' last input positions, the objects where the invariant
+    features meet them): a particle inside the solid keeps all of the offset, as one beyond the band does."""
+    from fluidmanip.data.windows import drift_kept
+
+    spacing, band = 0.006, 0.0144
+    w, meshes = _moving_floor_window(spacing)
+    x, a = noisy_inputs(w, 0.0, torch.Generator().manual_seed(5), drift_std=2e-3, drift_walls=True, band=band)
+    dv = (x[-1] - x[-2]) - (w.positions[-2] - w.positions[-3])
+    kept = next_position(x[-1], x[-2], a) - w.positions[-1]
+    torch.testing.assert_close(kept, drift_kept(w.positions[-2], w.poses[-2], meshes, dv[0], band))
+    into = max(0.0, -float(dv[0, 2]))
+    taper = torch.tensor([1 - 0.5 * spacing / band, 1 - 1.5 * spacing / band, 0.0, 0.0], dtype=torch.float64)
+    torch.testing.assert_close(kept[:, 2], dv[:, 2] + into * taper, rtol=0, atol=1e-9)
+    assert into > 0  # this draw drifts into the floor
+    torch.testing.assert_close(kept[:, :2], dv[:, :2])
+
+
+def test_wall_intrusion_reads_the_walls_and_positions_of_frame_t():
+    from fluidmanip.data.windows import wall_shift
+
+    spacing, band = 0.006, 0.0144
+    w, meshes = _moving_floor_window(spacing)
+    x, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), intrusion=0.5, spacing=spacing, band=band)
+    expected = wall_shift(w.positions[-2], w.poses[-2], meshes, 0.5, spacing, band, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(x[-1] - w.positions[-2], expected)
+    s = float(torch.rand((), generator=torch.Generator().manual_seed(3))) * 0.5
+    torch.testing.assert_close(expected[0, 2], torch.tensor(-s * spacing * (1 - 0.5 * spacing / band), dtype=torch.float64))
+    assert float(expected[3].abs().max()) == 0.0  # inside the solid: left alone
+
+
+def test_a_ramp_of_one_frame_shifts_only_the_last_input():
+    import trimesh
+
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    spacing, band = 0.006, 0.0144
+    box = trimesh.creation.box([0.2, 0.2, 0.02])
+    meshes = SceneMeshes.from_arrays([(box.vertices - [0, 0, 0.01], box.faces)], [True], dtype=torch.float64)
+    pos = torch.tensor([[0.0, 0.0, 0.5 * spacing]], dtype=torch.float64)[None].repeat(HISTORY + 2, 1, 1)
+    poses = torch.tensor(np.tile(pose.make_pose([0, 0, 0.0]), (HISTORY + 1, 1, 1)))
+    w = Window(pos, poses, meshes)
+    x, _ = noisy_inputs(w, 0.0, torch.Generator().manual_seed(3), intrusion=1.0, spacing=spacing, band=band,
+                        intrusion_ramp=1)
+    moved = (x - pos[:-1]).abs().amax((1, 2))
+    assert float(moved[-1]) > 0 and float(moved[:-1].max()) == 0.0
+
+
+def test_nearest_walls_sees_every_object_and_every_face():
+    """With no objects, no particles or no band every particle gets nothing; a lone particle near a wall is found;
+    an object far from every particle does not stop the search before the next one; the face numbered 0 counts."""
+    import trimesh
+
+    from fluidmanip.data.windows import nearest_walls
+    from fluidmanip.geometry import pose
+    from fluidmanip.graph.build import SceneMeshes
+
+    band = 0.0144
+    x = torch.tensor([[0.03, 0.01, 0.003]], dtype=torch.float64)  # over one of the top face's two triangles
+    box = trimesh.creation.box([0.2, 0.2, 0.02])
+    far = trimesh.creation.box([0.01, 0.01, 0.01])
+    q = torch.tensor(np.stack([pose.make_pose([0, 0, 0.0]), pose.make_pose([5.0, 0, 0.0])]))
+    for shift in range(len(box.faces)):  # every face of the floor in turn numbered 0
+        faces = np.roll(box.faces, shift, axis=0)
+        meshes = SceneMeshes.from_arrays([(far.vertices, far.faces), (box.vertices - [0, 0, 0.01], faces)],
+                                         [True, True], dtype=torch.float64)
+        n, d = nearest_walls(x, q[[1, 0]], meshes, band)
+        torch.testing.assert_close(n, torch.tensor([[0.0, 0.0, -1.0]], dtype=torch.float64))
+        torch.testing.assert_close(d, torch.tensor([0.003], dtype=torch.float64), rtol=0, atol=1e-9)
+    for args in ((x, q, None, band), (x[:0], q, meshes, band), (x, q[[1, 0]], meshes, 0.0)):
+        n, d = nearest_walls(*args)
+        assert n.abs().sum() == 0 and (d == args[3]).all() and n.shape == args[0].shape
+
+
+def test_drift_walls_without_objects_keeps_the_whole_offset(window):
+    x, a = noisy_inputs(window, 0.0, torch.Generator().manual_seed(7), drift_std=1e-3, drift_walls=True, band=0.0144)
+    dv = (x[-1] - x[-2]) - (window.positions[-2] - window.positions[-3])
+    torch.testing.assert_close(next_position(x[-1], x[-2], a) - window.positions[-1], dv, rtol=0, atol=1e-15)
