@@ -178,6 +178,28 @@ def probe(settings: list[str], out: Path) -> None:
               f"{r['jitter']:11.2f} {r['jitter_walls']:6.2f} {r['jitter_surface']:7.2f} {r['jitter_bulk']:6.2f}")
 
 
+def orifice_resolution(holes: list[int], out: Path) -> None:
+    """The orifice at the default settings, the hole ``holes`` spacings wide (the tank 12 spacings wider than twice the
+    hole, at least 24): with the liquid's viscosity negligible (Re ~ 5e4) Torricelli's Cv does not depend on the hole's
+    size, so what changes with the width in spacings is the discretization's loss."""
+    from fluidmanip.groundtruth import validation
+
+    base = PBFParams()
+    rows = []
+    for h in holes:
+        t0 = time.perf_counter()
+        r = validation.orifice(base, hole=h, tank=max(24, 2 * h + 12))
+        r["tank_spacings"] = max(24, 2 * h + 12)
+        r["seconds"] = round(time.perf_counter() - t0, 1)
+        rows.append(r)
+    _write(out, {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "solver": base.__dict__,
+                 "rows": rows})
+    print(f"{'hole':>4s} {'tank':>4s} {'Cv':>6s} {'core':>6s} {'outer':>6s} {'Cd':>6s} {'head mm':>7s}")
+    for r in rows:
+        print(f"{r['hole_spacings']:4d} {r['tank_spacings']:4d} {r['Cv']:6.3f} {r['Cv_core']:6.3f} {r['Cv_outer']:6.3f} "
+              f"{r['Cd']:6.3f} {r['head_m'] * 1000:7.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120)
@@ -190,7 +212,13 @@ def main() -> None:
     ap.add_argument("--skip-validation", action="store_true")
     ap.add_argument("--probe", nargs="+", metavar="SETTING", help="only the orifice and rest figures of these solver settings")
     ap.add_argument("--probe-out", type=Path, default=Path("benchmarks/results/groundtruth_probe.json"))
+    ap.add_argument("--orifice-resolution", type=int, nargs="+", metavar="SPACINGS",
+                    help="only the orifice at these hole widths (spacings), the defaults otherwise")
+    ap.add_argument("--resolution-out", type=Path, default=Path("benchmarks/results/orifice_resolution.json"))
     args = ap.parse_args()
+    if args.orifice_resolution:
+        orifice_resolution(args.orifice_resolution, args.resolution_out)
+        return
     if args.probe:
         probe(args.probe, args.probe_out)
         return

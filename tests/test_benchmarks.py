@@ -87,6 +87,16 @@ def test_groundtruth_probe_compares_solver_settings(tmp_path):
 
 
 @pytest.mark.slow
+def test_groundtruth_orifice_resolution_writes_a_row_per_hole(tmp_path):
+    out = tmp_path / "res.json"
+    r = script("groundtruth.py", "--orifice-resolution", "3", "--resolution-out", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert [(row["hole_spacings"], row["tank_spacings"]) for row in rows] == [(3, 24)]
+    assert 0.5 < rows[0]["Cv"] < 1.1 and 0.1 < rows[0]["Cd"] < 1.0
+    assert "hole" in r.stdout and "Cd" in r.stdout
+
+
+@pytest.mark.slow
 def test_one_step_error_script(tiny_dataset, tmp_path):
     import numpy as np
 
