@@ -1,5 +1,5 @@
 rollouts: null
-out: /work/t11/manip/novel-projected
+out: /work/t18/novel-projected
 no_leaks: false
 suite: novel
 models: full
@@ -16,5 +16,5 @@ videos: true
 project_crossings: true
 references_only: false
 only_rollouts: false
-references_dir: /work/t11/manip/novel-references
+references_dir: /work/t18/novel-references
 pair: full,gns
