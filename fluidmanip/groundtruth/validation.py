@@ -181,6 +181,14 @@ def _jitter(traj: np.ndarray, dt: float) -> np.ndarray:
     return np.sqrt(np.mean(np.sum(acc**2, -1), -1))
 
 
+def lattice_neighbours(radius_spacings: float) -> int:
+    """Sites of a cubic lattice within ``radius_spacings`` spacings of one site, itself not counted (32 at 2)."""
+    m = int(np.ceil(radius_spacings))
+    g = np.arange(-m, m + 1)
+    r2 = (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) ** 2).sum(-1)
+    return int(np.count_nonzero((r2 > 0) & (r2 <= radius_spacings**2 + 1e-9)))
+
+
 def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
     """Liquid at hydrostatic rest in an open 9.2 cm box: bulk density and acceleration jitter, the jitter also split
     by where the particles sit at the first frame (RMS over frames and particles, m/s^2): ``jitter_walls`` within
@@ -199,11 +207,13 @@ def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
     state = solver.init(scene)
     traj = [state.positions]
     dens = []
+    # The bulk: particles with at least 7/8 of a lattice site's neighbours within the kernel (28 of 32 at 2 spacings).
+    full = 0.875 * lattice_neighbours(params.kernel_radius)
     for t in range(1, frames + 1):
         state = solver.step(state, poses[t])
         traj.append(state.positions)
         d = solver.densities()
-        dens.append(d[solver.counts.numpy() >= 28])
+        dens.append(d[solver.counts.numpy() >= full])
     d = np.concatenate(dens)
     x = np.asarray(traj, np.float64)
     acc2 = np.sum(((x[2:] - 2 * x[1:-1] + x[:-2]) / scene.dt**2) ** 2, -1)  # [T - 2, N]
@@ -216,7 +226,8 @@ def rest(params: PBFParams, particles: int = 1200, frames: int = 60) -> dict:
     def rms(mask: np.ndarray) -> float:
         return float(np.sqrt(acc2[:, mask].mean())) if mask.any() else float("nan")
 
-    return {"particles": particles, "density_mean": float(d.mean()), "density_p99": float(np.percentile(d, 99)),
+    return {"particles": particles, "density_mean": float(d.mean()) if d.size else float("nan"),
+            "density_p99": float(np.percentile(d, 99)) if d.size else float("nan"),
             "jitter": float(np.sqrt(acc2.mean(1)).mean()), "jitter_walls": rms(walls), "jitter_surface": rms(surface),
             "jitter_bulk": rms(bulk)}
 

@@ -41,3 +41,11 @@ def test_rest_reports_density_and_jitter():
     assert all(0.0 < v < 2.0 for v in parts)  # every region holds particles
     # RMS over the regions brackets the mean of the per-frame RMS values
     assert min(parts) <= 1.05 * r["jitter"] and max(parts) >= 0.95 * r["jitter"]
+
+
+def test_the_rest_bulk_is_counted_for_the_kernel_radius_in_use():
+    """The bulk's neighbour threshold follows the kernel: 7/8 of a lattice site's 32 neighbours at 2 spacings, of 18
+    at 1.5, so a narrower kernel still has a bulk to measure."""
+    assert [validation_checks.lattice_neighbours(r) for r in (1.5, 2.0, 2.5)] == [18, 32, 80]
+    r = validation_checks.rest(PBFParams(kernel_radius=1.5), particles=1200, frames=4)
+    assert math.isfinite(r["density_mean"]) and math.isfinite(r["density_p99"])
