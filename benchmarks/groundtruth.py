@@ -217,6 +217,8 @@ def main() -> None:
     ap.add_argument("--resolution-out", type=Path, default=Path("benchmarks/results/orifice_resolution.json"))
     args = ap.parse_args()
     if args.orifice_resolution:
+        if min(args.orifice_resolution) < 1:
+            raise SystemExit(f"--orifice-resolution: hole widths are whole spacings >= 1, got {args.orifice_resolution}")
         orifice_resolution(args.orifice_resolution, args.resolution_out)
         return
     if args.probe:

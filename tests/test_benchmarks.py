@@ -94,6 +94,11 @@ def test_groundtruth_orifice_resolution_writes_a_row_per_hole(tmp_path):
     assert [(row["hole_spacings"], row["tank_spacings"]) for row in rows] == [(3, 24)]
     assert 0.5 < rows[0]["Cv"] < 1.1 and 0.1 < rows[0]["Cd"] < 1.0
     assert "hole" in r.stdout and "Cd" in r.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "groundtruth.py"), "--orifice-resolution", "0",
+                          "--resolution-out", tmp_path / "x.json"], capture_output=True, text=True, cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert bad.returncode != 0 and "whole spacings >= 1" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "x.json").exists()
 
 
 @pytest.mark.slow
