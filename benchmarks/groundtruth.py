@@ -188,8 +188,9 @@ def orifice_resolution(holes: list[int], out: Path) -> None:
     rows = []
     for h in holes:
         t0 = time.perf_counter()
-        r = validation.orifice(base, hole=h, tank=max(24, 2 * h + 12))
-        r["tank_spacings"] = max(24, 2 * h + 12)
+        tank = max(24, 2 * h + 12)
+        r = validation.orifice(base, hole=h, tank=tank)
+        r["tank_spacings"] = tank
         r["seconds"] = round(time.perf_counter() - t0, 1)
         rows.append(r)
     _write(out, {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores", "solver": base.__dict__,

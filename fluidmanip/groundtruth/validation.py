@@ -182,7 +182,9 @@ def _jitter(traj: np.ndarray, dt: float) -> np.ndarray:
 
 
 def lattice_neighbours(radius_spacings: float) -> int:
-    """Sites of a cubic lattice within ``radius_spacings`` spacings of one site, itself not counted (32 at 2)."""
+    """Sites of a cubic lattice within ``radius_spacings`` spacings of one site, itself not counted (32 at 2). Sites at
+    exactly the radius count: the solver's search is strict, but a resting liquid, compressed by a percent, holds
+    them just inside."""
     m = int(np.ceil(radius_spacings))
     g = np.arange(-m, m + 1)
     r2 = (np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) ** 2).sum(-1)

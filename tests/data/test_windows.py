@@ -451,8 +451,8 @@ def test_lag_offset_is_the_generators_draw_times_its_std(window):
     x, _ = noisy_inputs(window, 0.0, torch.Generator().manual_seed(5), lag_offset_std=1e-3)
     b = torch.randn(3, generator=torch.Generator().manual_seed(5), dtype=torch.float64) * 1e-3
     j = torch.arange(HISTORY, -1, -1, dtype=torch.float64)
-    torch.testing.assert_close(x - window.positions[:-1], (0.5 * j * (j - 1))[:, None, None] * b.expand(1, 1, 3)
-                               .expand(HISTORY + 1, x.shape[1], 3), rtol=0, atol=1e-15)
+    expected = ((0.5 * j * (j - 1))[:, None, None] * b).expand_as(x)
+    torch.testing.assert_close(x - window.positions[:-1], expected, rtol=0, atol=1e-15)
 
 
 def _moving_floor_window(spacing: float = 0.006):
