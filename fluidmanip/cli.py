@@ -221,6 +221,21 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_average(args) -> int:
+    from fluidmanip.training.average import write_average
+
+    paths = [Path(p) for p in args.checkpoints.split(",") if p]
+    weights = None
+    if args.weights:
+        try:
+            weights = [float(w) for w in args.weights.split(",")]
+        except ValueError:
+            raise ConfigError(f"--weights must be comma-separated numbers, got {args.weights!r}") from None
+    out = write_average(paths, args.out, weights)
+    print(out)
+    return 0
+
+
 def cmd_rollout(args) -> int:
     from fluidmanip.checkpoint import load, simulator_from_checkpoint
     from fluidmanip.data.episodes import EpisodeFile
@@ -471,6 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)
 
+    command(sub, "average", opts.AverageOptions, cmd_average,
+            help="average the weights of checkpoints trained from one start (a model soup)")
     command(sub, "rollout", opts.RolloutOptions, cmd_rollout, help="roll a checkpoint out on the episodes of a file")
     command(sub, "evaluate", opts.EvaluateOptions, cmd_evaluate,
             help="Chamfer, MSE and leaks of a rollout file, or a whole suite (JSON, markdown, PNG)")

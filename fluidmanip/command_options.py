@@ -205,6 +205,14 @@ class BenchmarkRadiiOptions:
 
 
 @dataclass(kw_only=True)
+class AverageOptions:
+    checkpoints: str = option(positional=True, help="comma-separated checkpoints warm-started from one checkpoint "
+                                                    "(same model, graph and normalizers)")
+    out: Path = option(help="the averaged checkpoint written")
+    weights: str | None = option(None, help="comma-separated weights, one per checkpoint (default: uniform)")
+
+
+@dataclass(kw_only=True)
 class ControlPourOptions:
     target: float = option(help="fill level, fraction of the cup's volume")
     checkpoint: Path = option(help="the model checkpoint")
