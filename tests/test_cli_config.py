@@ -30,6 +30,7 @@ REQUIRED = {
     ("report",): {"which": "manipulation"},
     ("experiment",): {"which": "tunnelling", "checkpoints": "a=m.pt"},
     ("demo",): {},
+    ("average",): {"checkpoints": "a.pt,b.pt", "out": "soup.pt"},
 }
 
 
