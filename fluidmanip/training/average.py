@@ -1,9 +1,9 @@
 """Weight averaging of checkpoints trained from one start (a "model soup", Wortsman et al. 2022).
 
-Runs warm-started from the same checkpoint with the same options but different seeds end in nearby
-minima of one basin; their weights can be averaged entry by entry, and the average often rolls out
-closer and varies less than any one of them (checkpoints 2000 steps apart swing by several mm of
-Chamfer; results/recipe/README.md, round 18). Runs that did not share a start are not in one basin, and
+Runs warm-started from the same checkpoint with the same options but different seeds may end in one
+basin, where their weights can be averaged entry by entry. Whether they do is measured, not assumed: two
+seeds of the Table 1 Full model restarted 2000 steps at 3e-4 average to a model further off than either
+(results/recipe/README.md, round 19). Runs that did not share a start are not in one basin, and
 their average is not a model: the normalizer statistics (fitted once and carried by warm starts) must
 be identical, which is how a shared start is recognised.
 
