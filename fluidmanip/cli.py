@@ -218,6 +218,9 @@ def cmd_train(args) -> int:
     result = train(cfg, resume=args.resume, progress=not args.quiet, stop_after=args.stop_after)
     if int(os.environ.get("RANK", "0")) == 0:
         print(result.checkpoint)
+        if result.best is not None:
+            print(f"best screen: step {result.best['step']}, {result.best['chamfer_mm']:.1f} mm "
+                  f"({result.checkpoint.parent / 'best.pt'})", file=sys.stderr)
     return 0
 
 

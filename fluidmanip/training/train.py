@@ -9,6 +9,7 @@ accelerations of the liquid particles.
 from __future__ import annotations
 
 import copy
+import json
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from fluidmanip.simulator import GraphSettings, LearnedSimulator, gravity_tensor
 from fluidmanip import checkpoint
 from fluidmanip.atomic import remove_stale_temporaries
 from fluidmanip.files import write_text
+from fluidmanip.training.selection import best_of, load_screen, screen
 from fluidmanip.training.train_config import TrainConfig
 
 
@@ -279,6 +281,7 @@ class TrainResult:
     checkpoint: Path  # the last checkpoint written
     model: torch.nn.Module  # this rank's model (not wrapped)
     step: int  # steps done
+    best: dict | None = None  # select_every: the best screen so far ({"step", "chamfer_mm", ...}, its weights in OUT/best.pt)
 
 
 def _check_optimizer_state(optimizer: torch.optim.Optimizer, path: Path) -> None:
@@ -317,6 +320,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     device = _device(cfg)
     episodes = EpisodeSet(list(cfg.train), device, cfg.max_episodes)
     valid = EpisodeSet([cfg.valid], device, 1) if cfg.valid else None
+    screened = load_screen(cfg.select_data, cfg.select_episodes, cfg.select_frames) if cfg.select_every and rank == 0 else []
     if valid is not None and abs(valid.spacing - episodes.spacing) > 1e-12:
         raise ConfigError(f"valid {cfg.valid} has particle spacing {valid.spacing} m, the training data "
                           f"{episodes.spacing} m; validate on data of the training spacing")
@@ -345,12 +349,14 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
     rng = np.random.default_rng([cfg.seed, rank])
     gen = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
     step = 0
+    selection: list[dict] = []  # the screens so far: {"step", "chamfer_mm", "episodes"} (cfg.select_every)
     average = None  # the weights' moving average (cfg.ema), what checkpoints offer as "model"
     if ckpt is not None:
         model.load_state_dict(ckpt["trained"] if cfg.ema else ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         _check_optimizer_state(optimizer, ckpt_path)
         step = int(ckpt["step"])
+        selection = list(ckpt.get("selection", []))
         rng.bit_generator.state = ckpt["rng"][rank]["numpy"]
         gen.set_state(ckpt["rng"][rank]["torch"])
     else:
@@ -386,7 +392,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
 
         bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.model}", unit="step")
 
-    def save():
+    def save(paths=(ckpt_path,)):
         states = [None] * world
         mine = {"numpy": rng.bit_generator.state, "torch": gen.get_state()}
         if world > 1:
@@ -395,9 +401,19 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             states = [mine]
         if rank == 0:
             weights = {"model": model.state_dict()} if average is None else {"model": average.state_dict(), "trained": model.state_dict()}
-            checkpoint.save(ckpt_path, **weights, optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
-                   variant=cfg.model, model_args=model_args, graph=asdict(settings), rng=states,
-                   spacing=episodes.spacing)
+            for path in paths:
+                checkpoint.save(path, **weights, optimizer=optimizer.state_dict(), step=step, config=to_dict(cfg),
+                                variant=cfg.model, model_args=model_args, graph=asdict(settings), rng=states,
+                                spacing=episodes.spacing, selection=selection)
+
+    def select() -> bool:
+        """Screen the weights a checkpoint offers; True when they are the best so far (OUT/best.pt is due)."""
+        scores = screen(model if average is None else average, settings, device, screened)
+        selection.append({"step": step, **scores})
+        if writer:
+            writer.add_scalar("select/chamfer_mm", scores["chamfer_mm"], step)
+        write_text(out / "selection.json", json.dumps({"best": best_of(selection), "screens": selection}, indent=1))
+        return best_of(selection)["step"] == step
 
     last = cfg.steps if stop_after is None else min(stop_after, cfg.steps)
     train_model.train()
@@ -426,12 +442,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
             scores = validate(model if average is None else average, valid, settings, cfg, device)
             for k, v in scores.items():
                 writer.add_scalar(f"valid/{k}", v, step)
-        if step % cfg.checkpoint_every == 0 or step == last:
-            save()
+        best = False
+        if screened and (step % cfg.select_every == 0 or step == cfg.steps):
+            best = select()
+        if step % cfg.checkpoint_every == 0 or step == last or best:
+            save((ckpt_path, out / "best.pt") if best else (ckpt_path,))
     if bar:
         bar.close()
     if writer:
         writer.close()
     if world > 1:
         dist.barrier()
-    return TrainResult(ckpt_path, model, step)
+    return TrainResult(ckpt_path, model, step, best_of(selection))

@@ -76,6 +76,10 @@ class TrainConfig:
     valid_every: int = 500  # steps between validations (0: never)
     valid_windows: int = 20  # windows in the one-step validation error
     valid_rollout_frames: int = 40  # frames of the validation rollout
+    select_data: tuple[str, ...] = ()  # held-out episode files of the checkpoint selection: every select_every steps the raw network rolls out over their first episodes, and the weights closest to the truth are kept as OUT/best.pt (training.selection)
+    select_every: int = 0  # steps between selection screens (0: off; needs select_data)
+    select_episodes: int = 2  # episodes screened per select_data file (the first ones)
+    select_frames: int = 200  # frames rolled out per screened episode (the pour's onset and main flow)
     init_from: str | None = None  # a checkpoint whose weights and normalizers start a new run (tensors of the same name and shape; the rest start fresh, the optimizer and step count at 0)
     max_episodes: int | None = None  # cap on training episodes loaded (None: all)
     device: str = "cpu"  # torch device; under torchrun each rank takes cuda:LOCAL_RANK when this is "cuda"
@@ -98,7 +102,7 @@ class TrainConfig:
         for name in ("latent", "processor_steps", "mlp_layers", "batch_size", "steps", "stats_samples", "log_every",
                      "checkpoint_every", "valid_windows"):
             need(getattr(self, name) >= 1, f"{name} must be at least 1, got {getattr(self, name)}")
-        for name in ("pushforward", "pushforward_after", "valid_every"):
+        for name in ("pushforward", "pushforward_after", "valid_every", "select_every"):
             need(getattr(self, name) >= 0, f"{name} must be at least 0, got {getattr(self, name)}")
         need(self.valid_rollout_frames >= _MIN_ROLLOUT_FRAMES,
              f"valid_rollout_frames must be at least {_MIN_ROLLOUT_FRAMES} (the model's history and one predicted "
@@ -142,6 +146,12 @@ class TrainConfig:
              f"acceleration_lags must lie in 0 .. {_MAX_LAGS} (the model's history), got {self.acceleration_lags}")
         need(self.acceleration_lags is None or self.invariant_features,
              "acceleration_lags applies to invariant_features (the liquid features are then accelerations); set invariant_features: true")
+        need(not self.select_every or len(self.select_data) > 0,
+             "select_every screens the episodes of select_data; list at least one episode file there (or set select_every: 0)")
+        need(self.select_episodes >= 1, f"select_episodes must be at least 1, got {self.select_episodes}")
+        need(self.select_frames >= _MIN_ROLLOUT_FRAMES,
+             f"select_frames must be at least {_MIN_ROLLOUT_FRAMES} (the model's history and one predicted frame), "
+             f"got {self.select_frames}")
         need(self.max_episodes is None or self.max_episodes >= 1, f"max_episodes must be at least 1, got {self.max_episodes}")
         for name in ("r_liquid", "r_object", "huber_delta", "lr_init", "lr_final"):
             number(name, 0.0)
