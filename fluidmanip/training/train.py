@@ -416,6 +416,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         return best_of(selection)["step"] == step
 
     last = cfg.steps if stop_after is None else min(stop_after, cfg.steps)
+    if screened and ckpt is None and cfg.init_from is not None and select():
+        # A warm start's own weights are a candidate: a restart can end further off than where it began.
+        save((out / "best.pt",))
     train_model.train()
     while step < last:
         for group in optimizer.param_groups:

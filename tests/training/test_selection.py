@@ -107,3 +107,16 @@ def test_the_screen_leaves_the_model_in_training_mode(tiny_dataset):
     model.train()
     assert selection.screen(model, settings, "cpu", ep)["episodes"]
     assert model.training
+
+
+def test_a_warm_start_screens_its_own_weights_first(tiny_dataset, tmp_path, monkeypatch):
+    base = train(small_config(tiny_dataset, tmp_path / "base", **{**KW, "select_every": 0}), progress=False).checkpoint
+    scores = iter([3.0, 4.0, 5.0])
+    monkeypatch.setattr(train_module, "screen", lambda *a: {"chamfer_mm": next(scores), "episodes": {}})
+    cfg = small_config(tiny_dataset, tmp_path / "warm", select_data=(str(tiny_dataset),), init_from=str(base), **KW)
+    result = train(cfg, progress=False)
+    assert result.best["step"] == 0
+    best, start = checkpoints.load(tmp_path / "warm" / "best.pt"), checkpoints.load(base)
+    assert best["step"] == 0
+    for k in start["model"]:
+        assert torch.equal(best["model"][k], start["model"][k]), k
