@@ -1,33 +1,30 @@
-# The shipped demo model (fluidmanip/assets/demo_model.pt): the training recipe of results/recipe/README.md, row
-# "memory4-smooth" (round 12): pair forces, normal walls with a barrier, the support memory with its pairs weighted
-# by their kernel, windows whose liquid is shifted into its walls. Small enough to train on a 2-core CPU. It is
-# shipped raw: no crossing projection (graph.crossing_offset 0), graph.floor_catch on.
-# Data:
-#   fluidmanip generate --scene rotation    --episodes 30 --seed 1 --out data/rotation-train.h5    --workers 2
-#   fluidmanip generate --scene translation --episodes 30 --seed 1 --out data/translation-train.h5 --workers 2
-#   fluidmanip generate --scene fullbody    --episodes 30 --seed 1 --out data/fullbody-train.h5    --workers 2
-#   fluidmanip generate --scene rotation    --episodes 4  --seed 2 --out data/rotation-test.h5     --workers 2
-# Training: a chain of five runs, 11 500 steps in all, each but the first starting from the one before (init_from)
-# with its own learning-rate restart; two runs side by side take about 1 s a step each here (1500 steps: 25 min),
-# one alone about 0.5 s. From scratch:
-#   fluidmanip train --config configs/recipe/memory4-nolags.yaml          # 2500 steps, cold start
-#   fluidmanip train --config configs/recipe/memory4-intrusion.yaml       # +1500 (wall intrusion 0.8 spacings, barrier)
-#   fluidmanip train --config configs/recipe/memory4-intrusion-long.yaml  # +3000
-#   fluidmanip train --config configs/recipe/memory4-intrusion-long2.yaml # +3000
-#   fluidmanip train --config configs/demo.yaml                           # +1500 with support_memory_smooth
-# Each init_from names the committed checkpoint of the run before (results/recipe/checkpoints/); to chain your own
-# runs, point it at runs/recipe/NAME/checkpoint.pt instead. This file is the last run ("memory4-smooth").
-train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
-valid: data/rotation-test.h5
+# The shipped demo model (fluidmanip/assets/demo_model.pt): the Table 1 Full model (configs/table1/full.yaml: pair
+# forces, normal walls with a barrier, the kernel-weighted support memory, windows shifted into their walls; 4000
+# steps from scratch, results/small/checkpoints/full.pt) continued by a restart of the learning rate, 3e-4 decaying
+# to 5e-6 over 8000 steps, stopped at +2000: 6000 steps in all, about 1.5 hours of one core here. The restart's gain
+# depends on its seed and on the checkpoint (results/recipe/README.md, rounds 18-20), so several seeds are run and
+# the checkpoint is chosen on the validation set (docs/protocols.md), never on test episodes. It is shipped raw: no
+# crossing projection (graph.crossing_offset 0), graph.floor_catch on.
+# Data: docs/protocols.md ("Data": training seed 1, validation seed 3).
+# Training, then the choice:
+#   fluidmanip train --config configs/table1/full.yaml                     # the base, or take the committed one
+#   for s in 0 1 2 3; do
+#     fluidmanip train --config configs/demo.yaml --set seed=$s --set out=runs/demo-s$s --stop-after 2000
+#   done
+#   # each run's OUT/selection.json screens it every 250 steps; ship the best.pt with the lowest "best" Chamfer
+# The shipped model is seed 0's +2000 checkpoint (validation screen 12.8 mm over the five families; seeds 1-3 at
+# best 13.5-15.6), without its optimizer state and random generators.
 out: runs/demo
+steps: 8000
+lr_init: 0.0003
+lr_final: 5.0e-06
+train: [data/rotation-train.h5, data/translation-train.h5, data/fullbody-train.h5]
+valid: data/valid/rotation-valid.h5
 model: full
 latent: 48
 processor_steps: 4
 mlp_layers: 2
 batch_size: 2
-steps: 1500
-lr_init: 1.5e-4
-lr_final: 5.0e-6
 stats_samples: 200
 checkpoint_every: 250
 valid_every: 0
@@ -55,7 +52,12 @@ support_memory: true
 support_memory_init: 1.0
 support_memory_lags: 4
 support_memory_clip: 1.5
-init_from: results/recipe/checkpoints/memory4-intrusion-long2.pt
 wall_barrier: true
 wall_intrusion: 0.8
 support_memory_smooth: true
+init_from: results/small/checkpoints/full.pt
+select_data: [data/valid/rotation-valid.h5, data/valid/wine_beaker-valid.h5, data/valid/fullbody-valid.h5, data/valid/martini_bottle-valid.h5,
+  data/valid/translation-valid.h5]
+select_every: 250
+select_episodes: 2
+select_frames: 200

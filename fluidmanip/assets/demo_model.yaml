@@ -1,13 +1,14 @@
-# The shipped demo model: the training recipe's "memory4-smooth" row (results/recipe/README.md, round 12), the end
-# of a chain of five runs, each but the first warm-started from the one before, 11 500 steps in all
-# (configs/demo.yaml says how they were run). Shipped raw: graph.crossing_offset = 0 (no crossing projection),
-# graph.floor_catch = true (as trained). Its resolved training config (the last run of the chain):
+# The shipped demo model: the Table 1 Full model (configs/table1/full.yaml, 4000 steps from scratch) continued by a
+# learning-rate restart, 3e-4 decaying to 5e-6 over 8000 steps, stopped at +2000 (6000 steps in all; configs/demo.yaml
+# says how). Chosen on the validation set among the restarts of four seeds (results/recipe/README.md, rounds 18-20).
+# Shipped raw: graph.crossing_offset = 0 (no crossing projection), graph.floor_catch = true (as trained). Its resolved
+# training config (the restart):
 train:
 - data/rotation-train.h5
 - data/translation-train.h5
 - data/fullbody-train.h5
 valid: data/rotation-test.h5
-out: runs/recipe/memory4-smooth
+out: runs/long/full8k
 model: full
 latent: 48
 processor_steps: 4
@@ -46,20 +47,26 @@ pushforward_after: 0
 noise: 0.05
 noise_correction: 1.0
 drift: 0.1
+drift_correction: 1.0
+drift_walls: false
 compression: 0.0
 wall_intrusion: 0.8
+intrusion_ramp: 0
+wall_entry: false
+restore_pole: null
 lag_offset: 0.0
 batch_size: 2
-steps: 1500
-lr_init: 0.00015
+steps: 8000
+lr_init: 0.0003
 lr_final: 5.0e-06
+ema: 0.0
 stats_samples: 200
 seed: 0
 log_every: 20
-checkpoint_every: 250
+checkpoint_every: 500
 valid_every: 0
 valid_windows: 20
 valid_rollout_frames: 60
-init_from: results/recipe/checkpoints/memory4-intrusion-long2.pt
+init_from: results/small/checkpoints/full.pt
 max_episodes: null
 device: cpu

@@ -1,0 +1,65 @@
+# The shipped demo model: the training recipe's "memory4-smooth" row (results/recipe/README.md, round 12), the end
+# of a chain of five runs, each but the first warm-started from the one before, 11 500 steps in all
+# (configs/demo.yaml says how they were run). Shipped raw: graph.crossing_offset = 0 (no crossing projection),
+# graph.floor_catch = true (as trained). Its resolved training config (the last run of the chain):
+train:
+- data/rotation-train.h5
+- data/translation-train.h5
+- data/fullbody-train.h5
+valid: data/rotation-test.h5
+out: runs/recipe/memory4-smooth
+model: full
+latent: 48
+processor_steps: 4
+mlp_layers: 2
+pairwise: true
+wall_force: normal
+linear_skip: false
+r_liquid: 1.8
+r_object: 2.4
+surface_velocity: false
+invariant_features: true
+contact_growth: true
+gravity_given: true
+signed_walls: true
+floor_catch: true
+acceleration_lags: 0
+head_scaled: true
+acceleration_skip: false
+acceleration_skip_init: 0.0
+acceleration_skip_clip: 0.0
+acceleration_skip_gate: false
+acceleration_skip_smooth: false
+support_memory: true
+support_memory_init: 1.0
+support_memory_lags: 4
+support_memory_clip: 1.5
+support_memory_smooth: true
+wall_barrier: true
+bounded_drag: true
+head_feature: true
+density_feature: true
+loss: mse
+huber_delta: 1.0
+pushforward: 0
+pushforward_after: 0
+noise: 0.05
+noise_correction: 1.0
+drift: 0.1
+compression: 0.0
+wall_intrusion: 0.8
+lag_offset: 0.0
+batch_size: 2
+steps: 1500
+lr_init: 0.00015
+lr_final: 5.0e-06
+stats_samples: 200
+seed: 0
+log_every: 20
+checkpoint_every: 250
+valid_every: 0
+valid_windows: 20
+valid_rollout_frames: 60
+init_from: results/recipe/checkpoints/memory4-intrusion-long2.pt
+max_episodes: null
+device: cpu
