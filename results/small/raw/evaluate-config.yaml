@@ -2,8 +2,8 @@ rollouts: null
 out: results/small/raw
 no_leaks: false
 suite: paper
-models: full,ablated,gns
-checkpoints: results/small/checkpoints/full.pt,results/small/checkpoints/ablated.pt,results/small/checkpoints/gns.pt
+models: full,ablated,gns,mgn,mgn_star
+checkpoints: results/small/checkpoints/full.pt,results/small/checkpoints/ablated.pt,results/small/checkpoints/gns.pt,results/small/checkpoints/mgn.pt,results/small/checkpoints/mgn_star.pt
 data_dir: data/suite
 episodes: 6
 sets: null
