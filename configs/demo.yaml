@@ -1,7 +1,7 @@
 # The shipped demo model (fluidmanip/assets/demo_model.pt): the Table 1 Full model (configs/table1/full.yaml: pair
 # forces, normal walls with a barrier, the kernel-weighted support memory, windows shifted into their walls; 4000
 # steps from scratch, results/small/checkpoints/full.pt) continued by a restart of the learning rate, 3e-4 decaying
-# to 5e-6 over 8000 steps, stopped at +2000: 6000 steps in all, about 1.5 hours of one core here. The restart's gain
+# to 5e-6 over 8000 steps, stopped at +2000: 6000 steps in all (README, "The learned simulator"). The restart's gain
 # depends on its seed and on the checkpoint (results/recipe/README.md, rounds 18-20), so several seeds are run and
 # the checkpoint is chosen on the validation set (docs/protocols.md), never on test episodes. It is shipped raw: no
 # crossing projection (graph.crossing_offset 0), graph.floor_catch on.
@@ -13,7 +13,8 @@
 #   done
 #   # each run's OUT/selection.json screens it every 250 steps; ship the best.pt with the lowest "best" Chamfer
 # The shipped model is seed 0's +2000 checkpoint (validation screen 12.8 mm over the five families; seeds 1-3 at
-# best 13.5-15.6), without its optimizer state and random generators.
+# best 13.5-15.6), without its optimizer state and random generators. Run again with this file, seed 0 takes
+# another path (round 20: its best.pt, +2000, is not the shipped weights and screens 11.0 mm).
 out: runs/demo
 steps: 8000
 lr_init: 0.0003

@@ -47,3 +47,16 @@ def tiny_dataset(tmp_path_factory):
     scene = write_tiny_scene(d)
     generate(str(scene), 2, 0, d / "tiny.h5", progress=False)
     return d / "tiny.h5"
+
+
+@pytest.fixture
+def one_thread(monkeypatch):
+    """One intra-op torch thread for bit-exact comparisons of runs; code under test cannot change it."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
+    yield
+    monkeypatch.undo()
+    torch.set_num_threads(threads)

@@ -412,8 +412,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, stop_af
         selection.append({"step": step, **scores})
         if writer:
             writer.add_scalar("select/chamfer_mm", scores["chamfer_mm"], step)
-        write_text(out / "selection.json", json.dumps({"best": best_of(selection), "screens": selection}, indent=1))
-        return best_of(selection)["step"] == step
+        best = best_of(selection)
+        write_text(out / "selection.json", json.dumps({"best": best, "screens": selection}, indent=1))
+        return best["step"] == step
 
     last = cfg.steps if stop_after is None else min(stop_after, cfg.steps)
     if screened and ckpt is None and cfg.init_from is not None and select():

@@ -14,16 +14,6 @@ KW = dict(latent=8, processor_steps=1, steps=3, batch_size=1, stats_samples=2, c
           log_every=1)
 
 
-@pytest.fixture
-def one_thread(monkeypatch):
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # bit-exact comparisons: one intra-op thread
-    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
-    yield
-    monkeypatch.undo()
-    torch.set_num_threads(threads)
-
-
 def test_ema_must_lie_below_one():
     with pytest.raises(ValueError, match=r"ema must lie in \[0, 1\)"):
         TrainConfig(train=("x",), ema=1.0)

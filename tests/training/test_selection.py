@@ -20,16 +20,6 @@ KW = dict(latent=8, processor_steps=1, steps=4, batch_size=1, stats_samples=2, c
           log_every=1, select_every=2, select_episodes=1, select_frames=10)
 
 
-@pytest.fixture
-def one_thread(monkeypatch):
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # bit-exact comparisons: one intra-op thread
-    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)
-    yield
-    monkeypatch.undo()
-    torch.set_num_threads(threads)
-
-
 def test_selection_options_are_checked():
     with pytest.raises(ValueError, match="select_every screens the episodes of select_data"):
         TrainConfig(train=("x",), select_every=100)
